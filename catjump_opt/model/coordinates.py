@@ -205,7 +205,9 @@ class CoordinateView:
         )
 
     def implicit_dynamics(self, mode: ContactMode) -> ca.Function:
-        """Residual ``(q_v, dq_v, ddq_v, tau, lam_v, p) -> M ddq + Cdq + G - B tau - Q_f + J^T lam``.
+        """Residual ``(q_v, dq_v, ddq_v, tau, lam_v, p) -> r (n)`` of the equations of motion.
+
+        ``r = M ddq + Cdq + G - B tau - Q_fric + J_v^T lam_v``.
 
         SX, cheap to differentiate twice: this is what the collocation enforces.
         """

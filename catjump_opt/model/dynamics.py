@@ -33,7 +33,7 @@ _LINSOL = "qr"
 
 
 def _kkt(M, J):
-    n, k = M.shape[0], J.shape[0]
+    k = J.shape[0]
     return ca.vertcat(ca.horzcat(M, J.T), ca.horzcat(J, ca.MX.zeros(k, k)))
 
 

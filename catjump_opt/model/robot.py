@@ -216,7 +216,9 @@ def _chain_terms(chain: str, params: RobotParams):
     return q, dq, t
 
 
-def build_robot_model(params: RobotParams | None = None, env: Environment | None = None) -> RobotModel:
+def build_robot_model(
+    params: RobotParams | None = None, env: Environment | None = None
+) -> RobotModel:
     """Build the symbolic model of the robot (cheap: a few milliseconds)."""
     params = params or RobotParams()
     env = env or Environment()
