@@ -15,6 +15,11 @@ Impact into mode ``m+`` (perfectly inelastic, no slip; eq. 17-19)::
 
 so every constraint of ``m+`` (body and pinned toes) has zero velocity after the impact, the
 generalised momentum changes by exactly ``-J+^T Lambda``, and kinetic energy cannot increase.
+For a toe that approaches along the surface normal the normal impulse is >= 0 (the contact's
+inverse inertia is positive definite).  With a large tangential approach velocity the no-slip
+impulse can have a negative normal part: the toe would then slide or bounce rather than
+stick; callers that need unilateral impulses must check the sign (the simulator and the
+collocation do).
 """
 
 from __future__ import annotations
