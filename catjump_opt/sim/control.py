@@ -1,0 +1,67 @@
+"""How a controller ``(t, x, mode) -> u`` is applied by the simulator.
+
+* ``ControlSchedule.zoh(rate_hz)``: zero-order hold.  ``u`` is evaluated at the sample
+  instants ``t0 + k / rate_hz`` only and held in between, across events too (a real digital
+  controller does not resample at an impact).  Integration steps never straddle a sample.
+* ``ControlSchedule.continuous(dt)``: ``u`` is re-evaluated at the start of every internal
+  integration step of fixed length ``dt`` and right after every event; this is a ZOH at the
+  (small) step ``dt``, an O(dt) approximation of a continuous-time feedback ``u(t, x(t))``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from catjump_opt.errors import ConfigError
+
+#: A controller: ``(t [s], x (nx,), mode label) -> u (nu,)``.
+Controller = Callable[[float, np.ndarray, str], np.ndarray]
+
+
+@dataclass(frozen=True)
+class ControlSchedule:
+    """When the controller is evaluated.
+
+    Parameters
+    ----------
+    kind : {"zoh", "continuous"}
+    period : float
+        Sample period [s] (ZOH) or internal step [s] (continuous).
+    """
+
+    kind: str = "continuous"
+    period: float = 1e-3
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("zoh", "continuous"):
+            raise ConfigError("control.kind", f"expected 'zoh' or 'continuous', got {self.kind!r}")
+        if not (isinstance(self.period, (int, float)) and math.isfinite(self.period)
+                and self.period > 0):
+            raise ConfigError("control.period", f"must be a finite number > 0 s, got "
+                              f"{self.period!r}")
+
+    @classmethod
+    def zoh(cls, rate_hz: float) -> ControlSchedule:
+        """Zero-order hold at ``rate_hz`` [Hz]."""
+        if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
+            raise ConfigError("control.rate_hz", f"must be a finite number > 0, got {rate_hz!r}")
+        return cls("zoh", 1.0 / float(rate_hz))
+
+    @classmethod
+    def continuous(cls, dt: float = 1e-4) -> ControlSchedule:
+        """Re-evaluation at every internal step of ``dt`` [s]."""
+        return cls("continuous", float(dt))
+
+
+def zero_controller(nu: int) -> Controller:
+    """A controller returning zeros (nu,)."""
+    z = np.zeros(nu)
+
+    def ctrl(t: float, x: np.ndarray, mode: str) -> np.ndarray:
+        return z
+
+    return ctrl

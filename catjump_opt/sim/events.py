@@ -1,0 +1,100 @@
+"""Event detection and location inside one integration step.
+
+Detection compares guard values at both ends of an accepted step; location solves
+``g(s) = 0`` for the step length ``s`` in ``(0, h]`` where ``g(s)`` is the guard evaluated on the
+state re-integrated *from the step start* over ``s`` (same input, same scheme).  The solver is
+the Illinois variant of regula falsi, safeguarded with bisection, and stops when the bracket is
+narrower than ``tol`` seconds.  The returned time is the bracket's right end, i.e. the first
+instant known to be on (or past) the guard, so that the pre-event state is never on the
+untriggered side by more than ``tol`` times the guard rate.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+
+def crossed(g0: float, g1: float, direction: int) -> bool:
+    """Whether a guard went from ``g0`` to ``g1`` through zero in ``direction``.
+
+    A guard that starts exactly at zero does not fire (it has just been reset onto its
+    surface); one that ends exactly at zero does.
+    """
+    if direction < 0:
+        return g0 > 0.0 and g1 <= 0.0
+    if direction > 0:
+        return g0 < 0.0 and g1 >= 0.0
+    return (g0 > 0.0 and g1 <= 0.0) or (g0 < 0.0 and g1 >= 0.0)
+
+
+def crossed_any(g0: np.ndarray, g1: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """Vectorised :func:`crossed`: indices of the guards that fired, shape (k,)."""
+    down = (g0 > 0.0) & (g1 <= 0.0)
+    up = (g0 < 0.0) & (g1 >= 0.0)
+    hit = np.where(directions < 0, down, np.where(directions > 0, up, down | up))
+    return np.flatnonzero(hit)
+
+
+def locate_root(
+    g: Callable[[float], float],
+    s_lo: float,
+    s_hi: float,
+    g_lo: float,
+    g_hi: float,
+    tol: float = 1e-10,
+    max_iter: int = 200,
+) -> tuple[float, float, int]:
+    """Bracket a sign change of ``g`` to width ``tol`` (Illinois with bisection safeguard).
+
+    Parameters
+    ----------
+    g : callable
+        Scalar function of the step length ``s`` [s].
+    s_lo, s_hi : float
+        Bracket [s] with ``g_lo = g(s_lo)`` on the untriggered side (non-zero) and
+        ``g_hi = g(s_hi)`` on or past zero.
+    tol : float
+        Final bracket width [s].
+    max_iter : int
+        Safety cap on evaluations.
+
+    Returns
+    -------
+    s_lo, s_hi : float
+        Final bracket, ``s_hi - s_lo <= tol`` (or ``g(s_hi) == 0``).
+    n_eval : int
+        Number of evaluations of ``g``.
+    """
+    if not (g_lo != 0.0 and np.sign(g_lo) != np.sign(g_hi) or g_hi == 0.0):
+        raise ValueError(f"no sign change in the bracket: g({s_lo})={g_lo}, g({s_hi})={g_hi}")
+    side = 0  # +1 when the low end was retained last, -1 when the high end was
+    width_before = s_hi - s_lo
+    n = 0
+    while s_hi - s_lo > tol and g_hi != 0.0 and n < max_iter:
+        if n % 3 == 2 and (s_hi - s_lo) > 0.5 * width_before:
+            s = 0.5 * (s_lo + s_hi)  # safeguard: Illinois is not shrinking the bracket
+            width_before = s_hi - s_lo
+        else:
+            s = s_hi - g_hi * (s_hi - s_lo) / (g_hi - g_lo)
+            if n % 3 == 2:
+                width_before = s_hi - s_lo
+        # keep strictly inside so the bracket always shrinks
+        eps = 0.25 * tol
+        s = min(max(s, s_lo + eps), s_hi - eps)
+        gs = float(g(s))
+        n += 1
+        if not np.isfinite(gs):
+            raise FloatingPointError(f"guard is not finite at s={s}")
+        if gs == 0.0 or np.sign(gs) == np.sign(g_hi):
+            s_hi, g_hi = s, gs
+            if side == -1:
+                g_lo *= 0.5  # Illinois: the low end was retained twice
+            side = -1
+        else:
+            s_lo, g_lo = s, gs
+            if side == +1:
+                g_hi *= 0.5
+            side = +1
+    return s_lo, s_hi, n

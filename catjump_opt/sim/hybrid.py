@@ -1,0 +1,386 @@
+"""The generic hybrid simulation engine.
+
+:class:`Simulator` compiles one :class:`~catjump_opt.sim.integrators.Stepper` per mode (lazily,
+once) and :meth:`Simulator.run` integrates step by step:
+
+1. The step ends at the earliest of: the final time, the next control sample (ZOH) or the
+   internal step (continuous), ``max_step``, the next disturbance switch.
+2. One CasADi call integrates the step (``u`` held) and returns the guards at its end.
+3. A guard whose sign changed in its direction is located by Illinois/bisection on the step
+   re-integrated from its start (:mod:`catjump_opt.sim.events`) to ``event_tol`` seconds; the
+   earliest located guard wins; its reset is applied and the mode switched.
+4. Otherwise the mode's projection (if any) is applied and the step accepted.
+5. Non-finite states, states above ``max_state_norm``, integrator failures and more than
+   ``max_events`` events raise :class:`~catjump_opt.errors.SimulationError` naming the time
+   and the mode.
+
+A crossing is only seen if the guard has opposite signs at the two ends of a step: a guard
+that crosses twice inside one step is missed, so ``max_step`` must be short compared with the
+fastest guard oscillation.  Events closer together than ``event_tol`` are handled one at a time
+and the later one may be missed if its guard is already past zero after the first reset.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from catjump_opt.errors import ConfigError, SimulationError
+from catjump_opt.sim.control import Controller, ControlSchedule, zero_controller
+from catjump_opt.sim.disturbance import NoDisturbance
+from catjump_opt.sim.events import crossed_any, locate_root
+from catjump_opt.sim.integrators import IntegratorOptions, Stepper, stack_guards
+from catjump_opt.sim.result import SimEvent, SimResult
+from catjump_opt.sim.system import Guard, HybridSystem, Mode, Reset
+
+#: A user stop condition ``(t, x, mode) -> bool``, checked after each accepted step.
+StopCondition = Callable[[float, np.ndarray, str], bool]
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """Numerical options of one run.
+
+    Parameters
+    ----------
+    max_step : float or None
+        Longest integration step [s]; ``None`` uses the control period.
+    event_tol : float
+        Width of the final event bracket [s].
+    max_events : int
+        Refuse (Zeno) runs with more events than this.
+    max_state_norm : float
+        A state with a larger infinity norm counts as diverged.
+    """
+
+    max_step: float | None = None
+    event_tol: float = 1e-10
+    max_events: int = 10000
+    max_state_norm: float = 1e8
+
+    def __post_init__(self) -> None:
+        if self.max_step is not None and not (self.max_step > 0 and math.isfinite(self.max_step)):
+            raise ConfigError("sim.max_step", f"must be > 0 s, got {self.max_step!r}")
+        if not (0 < self.event_tol < 1e-3):
+            raise ConfigError("sim.event_tol", f"must lie in (0, 1e-3) s, got {self.event_tol!r}")
+        if self.max_events < 1:
+            raise ConfigError("sim.max_events", "must be >= 1")
+        if not self.max_state_norm > 0:
+            raise ConfigError("sim.max_state_norm", "must be > 0")
+
+
+class _ModeRuntime:
+    """Compiled pieces of one mode (stepper, stacked guards, directions)."""
+
+    def __init__(self, mode: Mode, extra: tuple[Guard, ...], nx: int, nu: int,
+                 options: IntegratorOptions):
+        self.mode = mode
+        self.guards = tuple(mode.guards) + extra
+        self.directions = np.array([g.direction for g in self.guards], dtype=int)
+        stacked = stack_guards(self.guards, nx, nu, mode.name)
+        self.python_guards = bool(self.guards) and stacked is None
+        self.stepper = Stepper(mode.dynamics, stacked, options, mode.name)
+
+    def guard_values(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        if self.python_guards:
+            return np.array([float(g.fn(x, u)) for g in self.guards])
+        return self.stepper.guards(x, u)
+
+    def step(self, x: np.ndarray, u: np.ndarray,
+             h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        xf, g0, g1 = self.stepper.step(x, u, h)
+        if self.python_guards:
+            g0, g1 = self.guard_values(x, u), self.guard_values(xf, u)
+        return xf, g0, g1
+
+
+class Simulator:
+    """Simulates a :class:`HybridSystem`; compiled steppers are reused across runs.
+
+    Parameters
+    ----------
+    system : HybridSystem
+    integrator : IntegratorOptions
+        Scheme used in every mode.
+    stop_guards : sequence of Guard
+        Extra guards watched in every mode; they are terminal (located like any event, the
+        run stops at the crossing).
+    """
+
+    def __init__(self, system: HybridSystem, integrator: IntegratorOptions | None = None,
+                 stop_guards: Sequence[Guard] = ()):
+        self.system = system
+        self.integrator = integrator or IntegratorOptions()
+        self.stop_guards = tuple(
+            Guard(g.name, g.fn, g.direction, None, None, True, g.kind if g.kind != "event"
+                  else "stop") for g in stop_guards
+        )
+        self._runtime: dict[str, _ModeRuntime] = {}
+
+    def runtime(self, name: str) -> _ModeRuntime:
+        if name not in self._runtime:
+            self._runtime[name] = _ModeRuntime(self.system.mode(name), self.stop_guards,
+                                               self.system.nx, self.system.nu, self.integrator)
+        return self._runtime[name]
+
+    def run(
+        self,
+        x0: np.ndarray,
+        mode: str,
+        t_span: tuple[float, float],
+        controller: Controller | None = None,
+        schedule: ControlSchedule | None = None,
+        disturbance=None,
+        stop_when: Sequence[StopCondition] = (),
+        options: RunOptions | None = None,
+    ) -> SimResult:
+        """Simulate from ``(t_span[0], x0, mode)`` to ``t_span[1]`` or a stop.
+
+        Parameters
+        ----------
+        x0 : array (nx,)
+            Initial state (projected by the initial mode's projection, if any).
+        mode : str
+            Initial mode.
+        t_span : (float, float)
+            Start and final time [s].
+        controller : callable or None
+            ``(t, x, mode) -> u (nu,)``; ``None`` gives ``u = 0``.
+        schedule : ControlSchedule or None
+            ZOH or continuous (default ``continuous(1e-3)``).
+        disturbance : object or None
+            ``d(t) -> (nu,)`` with ``breakpoints(t0, tf)``, added to ``u``.
+        stop_when : sequence of callables
+            ``(t, x, mode) -> bool``; checked after every accepted step (resolution: one
+            step; use ``stop_guards`` for a located stop).
+        options : RunOptions or None
+
+        Returns
+        -------
+        SimResult
+        """
+        wall0 = time.perf_counter()
+        sys_ = self.system
+        nx, nu = sys_.nx, sys_.nu
+        opts = options or RunOptions()
+        schedule = schedule or ControlSchedule()
+        controller = controller or zero_controller(nu)
+        disturbance = disturbance or NoDisturbance(nu)
+        t0, tf = (float(t_span[0]), float(t_span[1]))
+        if not (math.isfinite(t0) and math.isfinite(tf) and tf > t0):
+            raise ConfigError("t_span", f"need finite t0 < tf, got {t_span!r}")
+        x = np.asarray(x0, dtype=float).reshape(-1)
+        if x.size != nx:
+            raise ConfigError("x0", f"expected {nx} elements, got {x.size}")
+        rt = self.runtime(mode)
+        self._check_state(x, t0, mode, opts)
+        if rt.mode.project is not None:
+            x = self._project(rt, x, t0)
+        max_step = opts.max_step or schedule.period
+        if schedule.kind == "continuous":
+            max_step = min(max_step, schedule.period)
+        breaks = np.asarray(disturbance.breakpoints(t0, tf), dtype=float)
+
+        ts: list[float] = []
+        xs: list[np.ndarray] = []
+        us: list[np.ndarray | None] = []
+        ms: list[str] = []
+        events: list[SimEvent] = []
+
+        def record(t: float, xv: np.ndarray, m: str) -> None:
+            ts.append(t)
+            xs.append(xv.copy())
+            us.append(None)
+            ms.append(m)
+
+        def fill_inputs(uv: np.ndarray) -> None:
+            i = len(us) - 1
+            while i >= 0 and us[i] is None:
+                us[i] = uv
+                i -= 1
+
+        def control(t: float, xv: np.ndarray, m: str) -> np.ndarray:
+            uc = np.asarray(controller(t, xv, m), dtype=float).reshape(-1)
+            if uc.size != nu or not np.all(np.isfinite(uc)):
+                raise SimulationError(
+                    f"controller returned {uc!r} (need {nu} finite values) at t={t:.9g} s "
+                    f"in mode {m!r}")
+            return uc
+
+        t = t0
+        record(t, x, mode)
+        u_ctrl = control(t, x, mode)
+        fresh = True  # u_ctrl was just evaluated at t
+        k_tick = 1
+        g_prev: np.ndarray | None = None  # guards at the end of the previous accepted step
+        status, message = "t_final", "reached the final time"
+        n_steps = n_calls = 0
+        span_eps = 1e-12 * max(1.0, abs(tf))
+        while t < tf - span_eps:
+            if schedule.kind == "continuous" and not fresh:
+                u_ctrl = control(t, x, rt.mode.name)
+            elif schedule.kind == "zoh" and t >= t0 + k_tick * schedule.period - span_eps:
+                u_ctrl = control(t, x, rt.mode.name)
+                k_tick = int(math.floor((t - t0) / schedule.period + 1e-9)) + 1
+            fresh = False
+            t_next = min(tf, t + max_step)
+            if schedule.kind == "zoh":
+                t_next = min(t_next, t0 + k_tick * schedule.period)
+            j = np.searchsorted(breaks, t + span_eps, side="right")
+            if j < breaks.size:
+                t_next = min(t_next, float(breaks[j]))
+            h = t_next - t
+            u = u_ctrl + disturbance(t)
+            fill_inputs(u)
+            x1, g_start, g1 = self._step(rt, x, u, h, t, opts)
+            n_calls += 1
+            event = None
+            if g_prev is not None and g_start.size:
+                # an input jump at t may move an input-dependent guard across zero
+                jumped = crossed_any(g_prev, g_start, rt.directions)
+                if len(jumped):
+                    event = (0.0, int(jumped[0]), x.copy())
+            if event is None and g1.size:
+                fired = crossed_any(g_start, g1, rt.directions)
+                if len(fired):
+                    s_best, i_best, n_loc = self._locate(rt, x, u, h, g_start, g1, fired, t,
+                                                         opts)
+                    xe, _, _ = self._step(rt, x, u, s_best, t, opts)
+                    n_calls += n_loc + 1
+                    event = (s_best, i_best, xe)
+            if event is not None:
+                s_best, i_best, xe = event
+                guard = rt.guards[i_best]
+                te = t + s_best
+                if rt.mode.project is not None:
+                    xe = self._project(rt, xe, te)
+                if s_best > 0.0:
+                    record(te, xe, rt.mode.name)
+                    fill_inputs(u)
+                if guard.terminal:
+                    events.append(SimEvent(te, guard.kind, guard.name, rt.mode.name,
+                                           rt.mode.name, None, xe.copy(), xe.copy()))
+                    status, message = "terminal_event", f"terminal guard {guard.name!r}"
+                    t = te
+                    break
+                res = guard.reset(xe, u) if guard.reset is not None else Reset(xe.copy())
+                new_mode = res.mode or guard.next_mode or rt.mode.name
+                xp = np.asarray(res.x, dtype=float).reshape(-1)
+                self._check_state(xp, te, new_mode, opts)
+                rt_new = self.runtime(new_mode)
+                if rt_new.mode.project is not None:
+                    xp = self._project(rt_new, xp, te)
+                events.append(SimEvent(te, guard.kind, guard.name, rt.mode.name, new_mode,
+                                       None if res.impulse is None
+                                       else np.asarray(res.impulse, dtype=float),
+                                       xe.copy(), xp.copy()))
+                if len(events) > opts.max_events:
+                    raise SimulationError(
+                        f"more than {opts.max_events} events (Zeno behaviour?) at t={te:.9g} s "
+                        f"in mode {new_mode!r}")
+                rt, x, t = rt_new, xp, te
+                record(t, x, new_mode)
+                g_prev = None
+                continue
+            if rt.mode.project is not None:
+                x1 = self._project(rt, x1, t_next)
+            x, t, g_prev = x1, t_next, g1
+            n_steps += 1
+            record(t, x, rt.mode.name)
+            if any(bool(c(t, x, rt.mode.name)) for c in stop_when):
+                status, message = "stop_condition", "a stop condition returned True"
+                break
+        fill_inputs(u_ctrl + disturbance(t))
+        return SimResult(
+            t=np.array(ts), x=np.array(xs), u=np.array(us), mode=tuple(ms),
+            events=tuple(events), status=status, message=message, n_steps=n_steps,
+            n_calls=n_calls, wall_time=time.perf_counter() - wall0,
+        )
+
+    # -- helpers ---------------------------------------------------------------------------
+
+    @staticmethod
+    def _check_state(x: np.ndarray, t: float, mode: str, opts: RunOptions) -> None:
+        if not np.all(np.isfinite(x)):
+            bad = np.flatnonzero(~np.isfinite(x)).tolist()
+            raise SimulationError(f"non-finite state (components {bad}) at t={t:.9g} s "
+                                  f"in mode {mode!r}")
+        if np.max(np.abs(x), initial=0.0) > opts.max_state_norm:
+            raise SimulationError(f"state diverged (|x|_inf={np.max(np.abs(x)):.3g} > "
+                                  f"{opts.max_state_norm:.3g}) at t={t:.9g} s in mode {mode!r}")
+
+    def _step(self, rt: _ModeRuntime, x: np.ndarray, u: np.ndarray, h: float, t: float,
+              opts: RunOptions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        try:
+            x1, g0, g1 = rt.step(x, u, h)
+        except RuntimeError as e:
+            raise SimulationError(f"integrator failed at t={t:.9g} s (step to {t + h:.9g} s) "
+                                  f"in mode {rt.mode.name!r}: {str(e).splitlines()[-1]}") from e
+        self._check_state(x1, t + h, rt.mode.name, opts)
+        if g1.size and not np.all(np.isfinite(g1)):
+            raise SimulationError(f"non-finite guard value at t={t + h:.9g} s in mode "
+                                  f"{rt.mode.name!r}")
+        return x1, g0, g1
+
+    @staticmethod
+    def _project(rt: _ModeRuntime, x: np.ndarray, t: float) -> np.ndarray:
+        try:
+            xp = np.asarray(rt.mode.project(x), dtype=float).reshape(-1)
+        except (RuntimeError, np.linalg.LinAlgError) as e:
+            raise SimulationError(f"projection failed at t={t:.9g} s in mode "
+                                  f"{rt.mode.name!r}: {e}") from e
+        if not np.all(np.isfinite(xp)):
+            raise SimulationError(f"projection gave a non-finite state at t={t:.9g} s in mode "
+                                  f"{rt.mode.name!r}")
+        return xp
+
+    def _locate(self, rt: _ModeRuntime, x: np.ndarray, u: np.ndarray, h: float,
+                g0: np.ndarray, g1: np.ndarray, fired, t: float,
+                opts: RunOptions) -> tuple[float, int, int]:
+        best_s, best_i, n_total = math.inf, -1, 0
+        for i in fired:
+            def g_of_s(s: float, i: int = int(i)) -> float:
+                return float(self._step(rt, x, u, s, t, opts)[2][i])
+
+            s_hi = h
+            # only search below the best time found so far
+            if best_s < h:
+                g_at = g_of_s(best_s)
+                n_total += 1
+                if not (g_at <= 0 if rt.directions[i] < 0 else
+                        g_at >= 0 if rt.directions[i] > 0 else np.sign(g_at) != np.sign(g0[i])):
+                    continue
+                s_hi, g_hi = best_s, g_at
+            else:
+                g_hi = float(g1[i])
+            _, s_root, n = locate_root(g_of_s, 0.0, s_hi, float(g0[i]), g_hi, opts.event_tol)
+            n_total += n
+            if s_root < best_s:
+                best_s, best_i = s_root, int(i)
+        if best_i < 0:  # pragma: no cover - fired guards always bracket
+            raise SimulationError(f"event location failed at t={t:.9g} s in mode "
+                                  f"{rt.mode.name!r}")
+        return best_s, best_i, n_total
+
+
+def simulate(system: HybridSystem, x0: np.ndarray, mode: str, t_span: tuple[float, float],
+             controller: Controller | None = None, schedule: ControlSchedule | None = None,
+             integrator: IntegratorOptions | None = None, disturbance=None,
+             stop_guards: Sequence[Guard] = (), stop_when: Sequence[StopCondition] = (),
+             options: RunOptions | None = None) -> SimResult:
+    """One-shot convenience wrapper around :class:`Simulator` (see :meth:`Simulator.run`)."""
+    return Simulator(system, integrator, stop_guards).run(
+        x0, mode, t_span, controller, schedule, disturbance, stop_when, options)
+
+
+def casadi_guard(name: str, expr_fn: Callable[[ca.SX, ca.SX], ca.SX], nx: int, nu: int,
+                 **kw) -> Guard:
+    """Build a :class:`Guard` from a symbolic expression ``expr_fn(x, u)`` (SX)."""
+    x = ca.SX.sym("x", nx)
+    u = ca.SX.sym("u", nu)
+    return Guard(name, ca.Function(f"g_{name}".replace(":", "_"), [x, u], [expr_fn(x, u)]), **kw)
