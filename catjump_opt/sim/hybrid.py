@@ -84,7 +84,9 @@ class _ModeRuntime:
         self.directions = np.array([g.direction for g in self.guards], dtype=int)
         stacked = stack_guards(self.guards, nx, nu, mode.name)
         self.python_guards = bool(self.guards) and stacked is None
-        self.stepper = Stepper(mode.dynamics, stacked, options, mode.name)
+        proj = mode.project if isinstance(mode.project, ca.Function) else None
+        self.stepper = Stepper(mode.dynamics, stacked, options, mode.name, proj)
+        self.python_project = mode.project is not None and proj is None
 
     def guard_values(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         if self.python_guards:
@@ -257,7 +259,7 @@ class Simulator:
                 s_best, i_best, xe = event
                 guard = rt.guards[i_best]
                 te = t + s_best
-                if rt.mode.project is not None:
+                if rt.python_project:
                     xe = self._project(rt, xe, te)
                 if s_best > 0.0:
                     record(te, xe, rt.mode.name)
@@ -287,7 +289,7 @@ class Simulator:
                 record(t, x, new_mode)
                 g_prev = None
                 continue
-            if rt.mode.project is not None:
+            if rt.python_project:
                 x1 = self._project(rt, x1, t_next)
             x, t, g_prev = x1, t_next, g1
             n_steps += 1
@@ -330,7 +332,10 @@ class Simulator:
     @staticmethod
     def _project(rt: _ModeRuntime, x: np.ndarray, t: float) -> np.ndarray:
         try:
-            xp = np.asarray(rt.mode.project(x), dtype=float).reshape(-1)
+            if isinstance(rt.mode.project, ca.Function):
+                xp = rt.mode.project.call([ca.DM(x)])[0].full().reshape(-1)
+            else:
+                xp = np.asarray(rt.mode.project(x), dtype=float).reshape(-1)
         except (RuntimeError, np.linalg.LinAlgError) as e:
             raise SimulationError(f"projection failed at t={t:.9g} s in mode "
                                   f"{rt.mode.name!r}: {e}") from e

@@ -83,10 +83,13 @@ class Stepper:
     options : IntegratorOptions
     name : str
         Used in CasADi function names.
+    project_fn : casadi.Function or None
+        ``x -> x`` applied to the end state inside the same call (before the guards).
     """
 
     def __init__(self, dynamics: ca.Function, guard_fn: ca.Function | None,
-                 options: IntegratorOptions, name: str = "mode"):
+                 options: IntegratorOptions, name: str = "mode",
+                 project_fn: ca.Function | None = None):
         nx = dynamics.size1_in(0) * dynamics.size2_in(0)
         nu = dynamics.size1_in(1) * dynamics.size2_in(1)
         self.nx, self.nu = nx, nu
@@ -102,12 +105,14 @@ class Stepper:
         uu = ca.MX.sym("u", nu)
         hh = ca.MX.sym("h")
         xf = integ(x0=x0, p=ca.vertcat(uu, hh))["xf"]
+        if project_fn is not None:
+            xf = ca.vec(project_fn(xf))
         outs = [xf]
         if guard_fn is not None:
             outs += [ca.vec(guard_fn(x0, uu)), ca.vec(guard_fn(xf, uu))]
         else:
             outs += [ca.MX(0, 1), ca.MX(0, 1)]
-        self._step = ca.Function(f"step_{safe}", [x0, uu, hh], outs)
+        self._step = ca.Function(f"step_{safe}", [x0, uu, hh], outs, {"cse": True})
         self._guards = guard_fn
 
     def step(self, x: np.ndarray, u: np.ndarray,
@@ -155,4 +160,4 @@ def stack_guards(guards, nx: int, nu: int, name: str) -> ca.Function | None:
             raise ConfigError(f"guard[{g.name}].fn", f"must return a scalar, got {out.shape}")
         vals.append(out)
     safe = "".join(c if c.isalnum() else "_" for c in name)
-    return ca.Function(f"guards_{safe}", [x, u], [ca.vertcat(*vals)])
+    return ca.Function(f"guards_{safe}", [x, u], [ca.vertcat(*vals)], {"cse": True})

@@ -107,15 +107,16 @@ class Mode:
         (implicit constrained dynamics are solved inside the Function).
     guards : tuple of Guard
         Events watched while in this mode.
-    project : callable or None
+    project : casadi.Function, callable or None
         ``x (nx,) -> x (nx,)`` applied after every accepted step and every reset (e.g. onto a
-        constraint manifold); ``None`` for none.
+        constraint manifold); ``None`` for none.  A CasADi Function is fused into the step
+        Function (no extra call per step) and guards are evaluated on the projected state.
     """
 
     name: str
     dynamics: ca.Function
     guards: tuple[Guard, ...] = ()
-    project: Callable[[np.ndarray], np.ndarray] | None = None
+    project: Any = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.dynamics, ca.Function):

@@ -1,0 +1,276 @@
+"""Adapter: the full robot (``catjump_opt.model``) as a :class:`HybridSystem`.
+
+State ``x = [q; dq]`` (24,) in the paper's redundant coordinates (eq. 1-3), input
+``u = tau`` (6,) the motor torques at joints 2-4 of F then R [N·m].  Modes are the 16 contact
+sets :class:`~catjump_opt.model.contact.ContactMode` (each toe free or pinned to the floor, the
+wall or the roof), labelled ``ContactMode.label`` (``'flight'``, ``'R:floor'``, ...).
+
+Events (the paper's switching rule, section 2.2):
+
+* touchdown of a free toe on the floor: guard ``y_c - floor_y`` (direction -1);
+* touchdown on the wall-and-roof block: guard ``max(x_c - wall_x, y_c - roof_y)`` (the exact
+  block clearance, direction -1); the face is the one whose term is active at the crossing
+  (wall if ``x_c - wall_x >= y_c - roof_y``, otherwise roof);
+* the reset of a touchdown is the model's perfectly inelastic impact map into the new mode
+  (eq. 17-19); afterwards every pinned toe whose normal force (with the held torque) is
+  negative is released at once (so an impact never leaves a pulling contact);
+* lift-off of a pinned toe: guard = its normal force ``f_n = -lambda_v . n`` (direction -1,
+  reaching zero); the reset is the identity.
+
+Drift: after every step (inside the same CasADi call) the state is projected onto the
+constraints of the mode with :func:`catjump_opt.sim.projection.build_projection`: two
+M-metric Gauss-Newton steps on the positions onto ``C_b(q) = 0`` and, for each pinned toe,
+``normal gap = 0`` with the tangential toe coordinate kept (``J_v`` selects the toe
+coordinates, so the tangential component of the correction is exactly zero), then the
+M-orthogonal projection of ``dq`` onto ``J dq = 0`` with ``J = [J_b; J_v]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from catjump_opt.errors import ConfigError
+from catjump_opt.model.contact import CHAINS, ContactMode, surface_normal
+from catjump_opt.model.robot import CHAIN_OFFSET, RobotModel, build_robot_model
+from catjump_opt.params import SURFACES, Environment, RobotParams
+from catjump_opt.sim.projection import build_projection, constraint_residuals
+from catjump_opt.sim.system import Guard, HybridSystem, Mode, Reset
+
+NQ = 12
+NX = 24
+NU = 6
+
+
+def all_contact_modes() -> tuple[ContactMode, ...]:
+    """The 16 contact modes (flight first)."""
+    opts = (None, *SURFACES)
+    return tuple(ContactMode(F=f, R=r) for f in opts for r in opts)
+
+
+def _contact_rows(q, mode: ContactMode, env: Environment):
+    """Position residual and Jacobian rows of the pinned toes (fore first, [x, y] each).
+
+    The normal row's residual is the gap to the surface; the tangential row's residual is
+    zero (the toe's tangential coordinate is held by the position step, its velocity is still
+    constrained), matching the model's ``J_v``.
+    """
+    rows = []
+    for chain, surface in mode.contacts:
+        o = CHAIN_OFFSET[chain]
+        x_c, y_c = q[o], q[o + 1]
+        if surface == "floor":
+            rows += [ca.MX(0), y_c - env.floor_y]
+        elif surface == "roof":
+            rows += [ca.MX(0), y_c - env.roof_y]
+        else:
+            rows += [x_c - env.wall_x, ca.MX(0)]
+    return rows
+
+
+@dataclass(frozen=True)
+class RobotHybrid:
+    """The robot's hybrid system and helpers.  Build with :func:`build_robot_hybrid`.
+
+    Attributes
+    ----------
+    model : RobotModel
+        The plant model (its ``params`` may differ from the controller's: model mismatch).
+    system : HybridSystem
+        Modes labelled by ``ContactMode.label``.
+    modes : dict
+        ``label -> ContactMode``.
+    """
+
+    model: RobotModel
+    system: HybridSystem
+    modes: dict = field(repr=False)
+    _fn: dict = field(repr=False, compare=False)
+
+    @property
+    def params(self) -> RobotParams:
+        return self.model.params
+
+    @property
+    def env(self) -> Environment:
+        return self.model.env
+
+    def contact_mode(self, label: str | ContactMode) -> ContactMode:
+        """The :class:`ContactMode` of a mode label (or the mode itself)."""
+        if isinstance(label, ContactMode):
+            return label
+        try:
+            return self.modes[label]
+        except KeyError:
+            raise ConfigError("mode", f"unknown contact mode {label!r}; known: "
+                              f"{sorted(self.modes)}") from None
+
+    def label(self, mode: str | ContactMode) -> str:
+        return self.contact_mode(mode).label
+
+    @staticmethod
+    def state(q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """``x = [q; dq]`` (24,)."""
+        return np.concatenate([np.asarray(q, float).ravel(), np.asarray(dq, float).ravel()])
+
+    def consistent_state(self, x: np.ndarray, mode: str | ContactMode, tol: float = 1e-12,
+                         max_iter: int = 20) -> np.ndarray:
+        """Project ``x`` onto the constraints of ``mode`` until the drift is below ``tol``.
+
+        Raises :class:`ConfigError` if the Gauss-Newton projection does not converge (e.g. a
+        toe far from the surface it is said to be pinned to).
+        """
+        label = self.label(mode)
+        proj, drift = self._fn["project"][label], self._fn["drift"][label]
+        x = np.asarray(x, float).ravel()
+        if x.size != NX:
+            raise ConfigError("x0", f"expected {NX} elements [q; dq], got {x.size}")
+        for _ in range(max_iter):
+            x = np.array(proj(x)).ravel()
+            dp, dv = (float(v) for v in drift(x))
+            if max(dp, dv) < tol:
+                return x
+        raise ConfigError("x0", f"state cannot be projected onto mode {label!r} constraints "
+                          f"(drift {dp:.3g} m, {dv:.3g} m/s after {max_iter} iterations)")
+
+    def drift(self, x: np.ndarray, mode: str | ContactMode) -> tuple[float, float]:
+        """``(position drift [m or rad], velocity drift)`` of the mode's constraints."""
+        return tuple(float(v) for v in self._fn["drift"][self.label(mode)](x))
+
+    def normal_forces(self, x: np.ndarray, u: np.ndarray,
+                      mode: str | ContactMode) -> dict[str, float]:
+        """Normal force [N] on each pinned toe (``>= 0`` pushes), ``{chain: f_n}``."""
+        cm = self.contact_mode(mode)
+        fd = self.model.forward_dynamics(cm)
+        lam_v = np.array(fd(x[:NQ], x[NQ:], u)[2]).ravel()
+        out = {}
+        for i, (chain, surface) in enumerate(cm.contacts):
+            out[chain] = float(-np.dot(lam_v[2 * i: 2 * i + 2], surface_normal(surface)))
+        return out
+
+    def energy(self, x: np.ndarray) -> float:
+        """Total mechanical energy ``T + V`` [J]."""
+        T, V = self.model.energy(x[:NQ], x[NQ:])
+        return float(T) + float(V)
+
+    def kinetic_energy(self, x: np.ndarray) -> float:
+        return float(self.model.energy(x[:NQ], x[NQ:])[0])
+
+
+def build_robot_hybrid(
+    params: RobotParams | None = None,
+    env: Environment | None = None,
+    model: RobotModel | None = None,
+    n_projection_iter: int = 2,
+    project: bool = True,
+) -> RobotHybrid:
+    """Build the robot's hybrid system.
+
+    Parameters
+    ----------
+    params, env : RobotParams, Environment
+        Plant parameters (default Table 2) and the environment.
+    model : RobotModel or None
+        Use this model instead of building one from ``params, env``.
+    n_projection_iter : int
+        Gauss-Newton iterations fused into every step.
+    project : bool
+        Apply the constraint projection after every step (``False`` only for studies of the
+        raw drift).
+    """
+    model = model or build_robot_model(params or RobotParams(), env or Environment())
+    env = model.env
+    modes = {m.label: m for m in all_contact_modes()}
+    x = ca.MX.sym("x", NX)
+    u = ca.MX.sym("u", NU)
+    q, dq = x[:NQ], x[NQ:]
+    fns: dict[str, dict] = {"project": {}, "drift": {}}
+
+    def toe_guards(cm: ContactMode) -> list[Guard]:
+        guards = []
+        for chain in CHAINS:
+            o = CHAIN_OFFSET[chain]
+            s = cm.surface(chain)
+            if s is None:
+                floor = ca.Function(f"gap_{chain}_floor", [x, u], [x[o + 1] - env.floor_y])
+                block = ca.Function(f"gap_{chain}_block", [x, u],
+                                    [ca.fmax(x[o] - env.wall_x, x[o + 1] - env.roof_y)])
+                guards.append(Guard(f"touchdown:{chain}:floor", floor, -1,
+                                    cm.with_contact(chain, "floor").label,
+                                    _touchdown_reset(model, cm, chain, "floor"),
+                                    kind="touchdown"))
+                guards.append(Guard(f"touchdown:{chain}:block", block, -1,
+                                    cm.with_contact(chain, "wall").label,
+                                    _touchdown_reset(model, cm, chain, None),
+                                    kind="touchdown"))
+            else:
+                fd = model.forward_dynamics(cm)
+                lam_v = fd(q, dq, u)[2]
+                i = [c for c, _ in cm.contacts].index(chain)
+                n = surface_normal(s)
+                fn = -(n[0] * lam_v[2 * i] + n[1] * lam_v[2 * i + 1])
+                guards.append(Guard(f"liftoff:{chain}:{s}",
+                                    ca.Function(f"fn_{chain}_{s}", [x, u], [fn]), -1,
+                                    cm.with_contact(chain, None).label, None, kind="liftoff"))
+        return guards
+
+    mode_objs = []
+    for label, cm in modes.items():
+        fd = model.forward_dynamics(cm)
+        dyn = ca.Function(f"dyn_{cm.ident}", [x, u], [ca.vertcat(dq, fd(q, dq, u)[0])])
+
+        Jv = ca.DM(model.contact_jacobian(cm))
+
+        def residual(qq, cm=cm):
+            return ca.vertcat(model.Cb(qq), *_contact_rows(qq, cm, env))
+
+        def jacobian(qq, Jv=Jv):
+            return ca.vertcat(model.Jb(qq), Jv)
+
+        proj = build_projection(NQ, model.M, residual, jacobian, n_iter=n_projection_iter,
+                                name=f"project_{cm.ident}")
+        fns["project"][label] = proj
+        fns["drift"][label] = constraint_residuals(NQ, residual, jacobian,
+                                                   name=f"drift_{cm.ident}")
+        mode_objs.append(Mode(label, dyn, tuple(toe_guards(cm)),
+                              project=proj if project else None))
+    system = HybridSystem(tuple(mode_objs), nx=NX, nu=NU)
+    return RobotHybrid(model=model, system=system, modes=modes, _fn=fns)
+
+
+def _world_impulses(cm: ContactMode, Lam_v: np.ndarray) -> np.ndarray:
+    """World impulses on the toes ``[P_Fx, P_Fy, P_Rx, P_Ry]`` [N·s] (zero for free toes)."""
+    out = np.zeros(4)
+    for i, (chain, _) in enumerate(cm.contacts):
+        j = 0 if chain == "F" else 2
+        out[j: j + 2] = -Lam_v[2 * i: 2 * i + 2]
+    return out
+
+
+def _touchdown_reset(model: RobotModel, before: ContactMode, chain: str, surface: str | None):
+    """Reset of a touchdown of toe ``chain``; ``surface=None``: wall or roof by the active face."""
+    env = model.env
+
+    def reset(xm: np.ndarray, u: np.ndarray) -> Reset:
+        o = CHAIN_OFFSET[chain]
+        s = surface
+        if s is None:
+            s = "wall" if xm[o] - env.wall_x >= xm[o + 1] - env.roof_y else "roof"
+        after = before.with_contact(chain, s)
+        dqp, _, Lam_v = (np.array(v).ravel() for v in model.impact(after)(xm[:NQ], xm[NQ:]))
+        impulse = _world_impulses(after, Lam_v)
+        xp = np.concatenate([xm[:NQ], dqp])
+        # the paper's rule at once: a pinned toe that would pull lifts off
+        for _ in range(2):
+            lam_v = np.array(model.forward_dynamics(after)(xp[:NQ], xp[NQ:], u)[2]).ravel()
+            pulling = [c for i, (c, sf) in enumerate(after.contacts)
+                       if -np.dot(lam_v[2 * i: 2 * i + 2], surface_normal(sf)) < 0.0]
+            if not pulling:
+                break
+            for c in pulling:
+                after = after.with_contact(c, None)
+        return Reset(xp, impulse, after.label)
+
+    return reset
