@@ -1,0 +1,510 @@
+"""Transcribe a :class:`~catjump_opt.ocp.spec.ProblemSpec` into an Ipopt-ready NLP.
+
+Per phase ONE small per-interval CasADi Function (dynamics defects, path constraints and the
+interval's cost contribution, built in SX when the user functions allow it) is ``map``-ped over
+the phase's intervals; the NLP itself is a thin MX graph of those mapped calls, so setting up
+even large problems takes seconds.
+
+Decision vector (scaled: the NLP sees ``v / scale``), phase by phase in time order::
+
+    [ X (n_x * n_xpts) | U (n_u * n_uzpts) | Z (n_z * n_uzpts) | p (n_p) | T (1) ]
+
+with ``X`` stored point after point (all states of point 0, then point 1, ...), followed by
+the link variables ``w`` of every link.  Constraint rows, phase by phase: defects (interval
+after interval), path constraints (``u``/``z`` point after point), the extra final point's
+path constraints (Hermite–Simpson), ``where="final"`` constraints, boundary constraints; then
+link rows and the optional total-duration row.  Every row and every variable is named in
+:attr:`NLP.rows` / :attr:`NLP.variables`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from catjump_opt.errors import ConfigError
+from catjump_opt.ocp.spec import PhaseSpec, ProblemSpec
+from catjump_opt.ocp.transcription import Transcription
+
+_PARALLEL = ("serial", "thread")
+
+
+@dataclass(frozen=True)
+class RowInfo:
+    """Name of one constraint row.
+
+    Attributes
+    ----------
+    owner : str
+        Phase name, link name, or ``"problem"`` for the total-duration row.
+    node : int or None
+        Interval index for defects, ``u``/``z`` point index for path and final
+        constraints, ``None`` for boundary, link and problem rows.
+    name : str
+        ``"defect.<kind>"`` (kind: ``simpson``, ``hermite``, ``collocation[j]``), a path or
+        boundary constraint name, a link name or ``"total_duration"``.
+    component : int
+        Component of the constraint's output (for defects: the state index).
+    label : str
+        Human-readable component (state name for defects, else ``str(component)``).
+    """
+
+    owner: str
+    node: int | None
+    name: str
+    component: int
+    label: str
+
+
+@dataclass(frozen=True)
+class VarInfo:
+    """Name of one decision variable: ``(owner, node, kind, name)``.
+
+    ``kind`` is ``"x"``, ``"u"``, ``"z"`` (``node`` = point index), ``"p"``, ``"T"`` or
+    ``"w"`` (``node`` = None); ``owner`` a phase or link name.
+    """
+
+    owner: str
+    node: int | None
+    kind: str
+    name: str
+
+
+@dataclass(frozen=True)
+class PhaseLayout:
+    """Where one phase lives in the decision vector, and its mesh.
+
+    Attributes
+    ----------
+    name : str
+    offset : int
+        First index of the phase's block in the decision vector.
+    n_x, n_u, n_z, n_p, n_intervals : int
+    n_xpts, n_uzpts : int
+        Number of state points and of ``u``/``z`` points in the phase.
+    s_x, s_uz : ndarray, shape (n_xpts,), (n_uzpts,)
+        Normalised times (0 = phase start, 1 = phase end) of those points.
+    x_cols, uz_cols : ndarray of int, shape (n_intervals, n)
+        Columns of the phase's ``X`` / ``U, Z`` matrices seen by each interval.
+    """
+
+    name: str
+    offset: int
+    n_x: int
+    n_u: int
+    n_z: int
+    n_p: int
+    n_intervals: int
+    n_xpts: int
+    n_uzpts: int
+    s_x: np.ndarray
+    s_uz: np.ndarray
+    x_cols: np.ndarray
+    uz_cols: np.ndarray
+
+    @property
+    def size(self) -> int:
+        """Number of decision variables of the phase."""
+        return self.n_x * self.n_xpts + (self.n_u + self.n_z) * self.n_uzpts + self.n_p + 1
+
+    def blocks(self) -> dict[str, slice]:
+        """Slices of ``X``, ``U``, ``Z``, ``p``, ``T`` in the decision vector."""
+        o = self.offset
+        out = {}
+        for k, n in (("x", self.n_x * self.n_xpts), ("u", self.n_u * self.n_uzpts),
+                     ("z", self.n_z * self.n_uzpts), ("p", self.n_p), ("T", 1)):
+            out[k] = slice(o, o + n)
+            o += n
+        return out
+
+
+@dataclass(frozen=True)
+class PhaseValues:
+    """Numerical values of one phase's decision variables (physical units).
+
+    Attributes
+    ----------
+    X : ndarray, shape (n_x, n_xpts)
+    U : ndarray, shape (n_u, n_uzpts)
+    Z : ndarray, shape (n_z, n_uzpts)
+    p : ndarray, shape (n_p,)
+    T : float
+        Duration in s.
+    """
+
+    X: np.ndarray
+    U: np.ndarray
+    Z: np.ndarray
+    p: np.ndarray
+    T: float
+
+
+@dataclass(frozen=True)
+class NLP:
+    """A transcribed problem, ready for ``nlpsol``.
+
+    Attributes
+    ----------
+    problem : ProblemSpec
+    transcription : Transcription
+    x, f, g : casadi.MX
+        Scaled decision vector, objective (``objective_scale * J``), constraints.
+    lbx, ubx : ndarray
+        Bounds of the scaled decision vector.
+    lbg, ubg : ndarray
+        Constraint bounds.
+    scale : ndarray
+        ``v_physical = scale * v_nlp``.
+    rows : tuple of RowInfo
+    variables : tuple of VarInfo
+    layouts : dict of str -> PhaseLayout
+    link_slices : dict of str -> slice
+        Where each link's ``w`` lives in the decision vector.
+    dynamics : dict of str -> casadi.Function
+        Each phase's ``dynamics(x, u, z, p)`` (for dense output).
+    build_time_s : float
+        Wall time spent building.
+    """
+
+    problem: ProblemSpec
+    transcription: Any
+    x: ca.MX
+    f: ca.MX
+    g: ca.MX
+    lbx: np.ndarray
+    ubx: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+    scale: np.ndarray
+    rows: tuple[RowInfo, ...]
+    variables: tuple[VarInfo, ...]
+    layouts: dict[str, PhaseLayout]
+    link_slices: dict[str, slice]
+    dynamics: dict[str, ca.Function]
+    build_time_s: float
+
+    @property
+    def n_var(self) -> int:
+        """Number of decision variables."""
+        return int(self.x.numel())
+
+    @property
+    def n_con(self) -> int:
+        """Number of constraint rows."""
+        return int(self.g.numel())
+
+    def pack(self, phases: dict[str, PhaseValues],
+             links: dict[str, np.ndarray] | None = None) -> np.ndarray:
+        """Scaled decision vector from physical values by phase (and link) name.
+
+        Missing links get zeros.  Raises :class:`ConfigError` for unknown names or shapes.
+        """
+        v = np.zeros(self.n_var)
+        for name, lay in self.layouts.items():
+            if name not in phases:
+                raise ConfigError(f"guess.{name}", "no values for this phase")
+            pv = phases[name]
+            b = lay.blocks()
+            for k, arr, shape in (("x", pv.X, (lay.n_x, lay.n_xpts)),
+                                  ("u", pv.U, (lay.n_u, lay.n_uzpts)),
+                                  ("z", pv.Z, (lay.n_z, lay.n_uzpts))):
+                a = np.asarray(arr, dtype=float)
+                if a.shape != shape:
+                    raise ConfigError(f"guess.{name}.{k}", f"expected shape {shape}, got "
+                                                           f"{a.shape}")
+                v[b[k]] = a.ravel(order="F")
+            v[b["p"]] = np.asarray(pv.p, dtype=float).ravel()
+            v[b["T"]] = float(pv.T)
+        for name, w in (links or {}).items():
+            if name not in self.link_slices:
+                raise ConfigError(f"guess.links.{name}", "no link of this name")
+            v[self.link_slices[name]] = np.asarray(w, dtype=float).ravel()
+        return v / self.scale
+
+    def unpack(self, v_nlp: np.ndarray) -> tuple[dict[str, PhaseValues], dict[str, np.ndarray]]:
+        """Physical values by phase name and link variables by link name."""
+        v = np.asarray(v_nlp, dtype=float).ravel() * self.scale
+        phases = {}
+        for name, lay in self.layouts.items():
+            b = lay.blocks()
+            phases[name] = PhaseValues(
+                X=v[b["x"]].reshape((lay.n_x, lay.n_xpts), order="F"),
+                U=v[b["u"]].reshape((lay.n_u, lay.n_uzpts), order="F"),
+                Z=v[b["z"]].reshape((lay.n_z, lay.n_uzpts), order="F"),
+                p=v[b["p"]].copy(),
+                T=float(v[b["T"]][0]),
+            )
+        links = {name: v[s].copy() for name, s in self.link_slices.items()}
+        return phases, links
+
+    def mesh_signature(self) -> tuple:
+        """Hashable description of the mesh and variable/row layout (for warm starts)."""
+        return (repr(self.transcription), self.n_var, self.n_con,
+                tuple((n, lay.n_intervals) for n, lay in self.layouts.items()),
+                tuple(self.link_slices))
+
+
+def phase_layout(ph: PhaseSpec, tr: Transcription, offset: int) -> PhaseLayout:
+    """Mesh and decision-vector layout of one phase."""
+    N = ph.n_intervals
+    xt = np.asarray(tr.x_tau, dtype=float)
+    ut = np.asarray(tr.uz_tau, dtype=float)
+    n_xo, n_uo = xt.size, ut.size
+    share = 1 if tr.shares_end_uz else 0
+    k = np.arange(N)[:, None]
+    s_x = np.concatenate([((k + xt[None, :]) / N).ravel(), [1.0]])
+    s_uz = ((k + ut[None, :]) / N).ravel()
+    if share:
+        s_uz = np.concatenate([s_uz, [1.0]])
+    x_cols = k * n_xo + np.arange(n_xo + 1)[None, :]
+    uz_cols = k * n_uo + np.arange(n_uo + share)[None, :]
+    return PhaseLayout(
+        name=ph.name, offset=offset, n_x=ph.n_x, n_u=ph.n_u, n_z=ph.n_z, n_p=ph.n_p,
+        n_intervals=N, n_xpts=N * n_xo + 1, n_uzpts=N * n_uo + share, s_x=s_x, s_uz=s_uz,
+        x_cols=x_cols, uz_cols=uz_cols,
+    )
+
+
+def _interval_function(pb: ProblemSpec, i: int, ph: PhaseSpec, tr: Transcription,
+                       sym: type) -> tuple[ca.Function, list[tuple[str, int]]]:
+    """The per-interval Function ``(X, U, Z, p, h) -> (defects, path, cost)``."""
+    nxc = len(tr.x_tau) + 1
+    nuc = len(tr.uz_tau) + (1 if tr.shares_end_uz else 0)
+    X = sym.sym("X", ph.n_x, nxc)
+    U = sym.sym("U", ph.n_u, nuc)
+    Z = sym.sym("Z", ph.n_z, nuc)
+    p = sym.sym("p", ph.n_p)
+    h = sym.sym("h")
+    dyn = pb.function(f"phases[{i}].dynamics")
+    L = pb.function(f"phases[{i}].running_cost")
+    cols = [(X[:, tr.uz_x_col[j]], U[:, j], Z[:, j]) for j in range(nuc)]
+    F = ca.horzcat(*[dyn(x, u, z, p) for x, u, z in cols])
+    xs = ph.scale("x")
+    n_def = len(tr.defect_names)
+    defects = tr.defects(X, F, h) / ca.DM(np.tile(xs, n_def))
+    path_rows: list[tuple[str, int]] = []
+    pieces = []
+    for j in range(len(tr.uz_tau)):
+        x, u, z = cols[j]
+        for ci, c in enumerate(ph.path):
+            if c.where != "all":
+                continue
+            g = pb.function(f"phases[{i}].path[{ci}].fn")(x, u, z, p)
+            pieces.append(g)
+            if j == 0:
+                path_rows.extend((c.name, m) for m in range(g.numel()))
+    path = ca.vertcat(*pieces) if pieces else sym.zeros(0, 1)
+    if L is None:
+        cost = sym.zeros(1, 1)
+    else:
+        w = tr.weights
+        cost = h * sum(w[j] * L(*cols[j], p) for j in range(nuc))
+    f = ca.Function(f"{ph.name}_interval", [X, U, Z, p, h], [defects, path, cost],
+                    ["X", "U", "Z", "p", "h"], ["defects", "path", "cost"])
+    return f, path_rows
+
+
+def build(problem: ProblemSpec, transcription: Transcription,
+          parallel: str = "serial") -> NLP:
+    """Transcribe ``problem`` with ``transcription``.
+
+    Parameters
+    ----------
+    problem : ProblemSpec
+    transcription : HermiteSimpson or Radau
+    parallel : {"serial", "thread"}
+        Evaluation mode of the mapped per-interval Functions.
+
+    Returns
+    -------
+    NLP
+    """
+    t_start = time.perf_counter()
+    if parallel not in _PARALLEL:
+        raise ConfigError("parallel", f"expected one of {_PARALLEL}, got {parallel!r}")
+    if not isinstance(problem, ProblemSpec):
+        raise ConfigError("problem", f"expected a ProblemSpec, got {type(problem).__name__}")
+    tr = transcription
+    layouts: dict[str, PhaseLayout] = {}
+    offset = 0
+    for ph in problem.phases:
+        lay = phase_layout(ph, tr, offset)
+        layouts[ph.name] = lay
+        offset += lay.size
+    link_slices = {}
+    for lk in problem.links:
+        link_slices[lk.name] = slice(offset, offset + lk.n_w)
+        offset += lk.n_w
+    n_var = offset
+    V = ca.MX.sym("v", n_var)
+    scale = np.ones(n_var)
+    lbx = np.full(n_var, -np.inf)
+    ubx = np.full(n_var, np.inf)
+    variables: list[VarInfo] = [None] * n_var  # type: ignore[list-item]
+
+    g_parts: list[ca.MX] = []
+    lbg: list[np.ndarray] = []
+    ubg: list[np.ndarray] = []
+    rows: list[RowInfo] = []
+    J = ca.MX.zeros(1, 1)
+    ends: dict[str, tuple[ca.MX, ca.MX, ca.MX, ca.MX]] = {}
+    dyn_fns: dict[str, ca.Function] = {}
+    T_all = []
+
+    for i, ph in enumerate(problem.phases):
+        lay = layouts[ph.name]
+        b = lay.blocks()
+        # ---- variables, bounds, scales, names
+        for k, n, npts, names in (("x", ph.n_x, lay.n_xpts, ph.x_names),
+                                  ("u", ph.n_u, lay.n_uzpts, ph.u_names),
+                                  ("z", ph.n_z, lay.n_uzpts, ph.z_names)):
+            sl = b[k]
+            lo, hi = ph.bounds(k)
+            s = ph.scale(k)
+            lbx[sl] = np.tile(lo, npts)
+            ubx[sl] = np.tile(hi, npts)
+            scale[sl] = np.tile(s, npts)
+            for m in range(n * npts):
+                variables[sl.start + m] = VarInfo(ph.name, m // n, k, names[m % n])
+        if ph.n_x:
+            sl = b["x"]
+            for kind, col in (("x0", 0), ("xf", lay.n_xpts - 1)):
+                lo, hi = ph.bounds(kind)
+                seg = slice(sl.start + col * ph.n_x, sl.start + (col + 1) * ph.n_x)
+                lbx[seg] = np.maximum(lbx[seg], lo)
+                ubx[seg] = np.minimum(ubx[seg], hi)
+                bad = np.nonzero(lbx[seg] > ubx[seg])[0]
+                if bad.size:
+                    raise ConfigError(f"phases[{i}].{kind}_bounds",
+                                      f"empty intersection with x_bounds for "
+                                      f"{ph.x_names[bad[0]]!r}")
+        lo, hi = ph.bounds("p")
+        lbx[b["p"]], ubx[b["p"]] = lo, hi
+        for m in range(ph.n_p):
+            variables[b["p"].start + m] = VarInfo(ph.name, None, "p", ph.p_names[m])
+        lbx[b["T"]], ubx[b["T"]] = float(ph.duration[0]), float(ph.duration[1])
+        variables[b["T"].start] = VarInfo(ph.name, None, "T", "T")
+
+        # ---- symbolic pieces of the phase
+        Xs = ca.reshape(V[b["x"]], ph.n_x, lay.n_xpts)
+        X = Xs * ca.repmat(ca.DM(ph.scale("x")), 1, lay.n_xpts)
+        U = ca.reshape(V[b["u"]], ph.n_u, lay.n_uzpts)
+        if ph.n_u:
+            U = U * ca.repmat(ca.DM(ph.scale("u")), 1, lay.n_uzpts)
+        Z = ca.reshape(V[b["z"]], ph.n_z, lay.n_uzpts)
+        if ph.n_z:
+            Z = Z * ca.repmat(ca.DM(ph.scale("z")), 1, lay.n_uzpts)
+        p = V[b["p"]]
+        T = V[b["T"]]
+        T_all.append(T)
+        N = ph.n_intervals
+        h = T / N
+        try:
+            f_int, path_rows = _interval_function(problem, i, ph, tr, ca.SX)
+        except RuntimeError:
+            f_int, path_rows = _interval_function(problem, i, ph, tr, ca.MX)
+        fmap = f_int.map(N, parallel)
+        xc = lay.x_cols.ravel().tolist()
+        uc = lay.uz_cols.ravel().tolist()
+        D, P, C = fmap(X[:, xc], U[:, uc], Z[:, uc], p, h)
+        J = J + ca.sum2(C)
+        dyn = problem.function(f"phases[{i}].dynamics")
+        dyn_fns[ph.name] = dyn
+
+        # defects
+        g_parts.append(ca.vec(D))
+        n_def_rows = f_int.numel_out(0)
+        lbg.append(np.zeros(n_def_rows * N))
+        ubg.append(np.zeros(n_def_rows * N))
+        for k in range(N):
+            for dname in tr.defect_names:
+                for m in range(ph.n_x):
+                    rows.append(RowInfo(ph.name, k, f"defect.{dname}", m, ph.x_names[m]))
+
+        # path constraints at owned u/z points
+        n_uo = len(tr.uz_tau)
+        if path_rows:
+            g_parts.append(ca.vec(P))
+            lo_pt, hi_pt = [], []
+            for ci, c in enumerate(ph.path):
+                if c.where != "all":
+                    continue
+                n = problem.function(f"phases[{i}].path[{ci}].fn").numel_out(0)
+                lo_pt.append(_bvec(c.lb, n))
+                hi_pt.append(_bvec(c.ub, n))
+            lo_pt_a, hi_pt_a = np.concatenate(lo_pt), np.concatenate(hi_pt)
+            lbg.append(np.tile(lo_pt_a, n_uo * N))
+            ubg.append(np.tile(hi_pt_a, n_uo * N))
+            for k in range(N):
+                for j in range(n_uo):
+                    node = k * n_uo + j
+                    rows.extend(RowInfo(ph.name, node, nm, m, str(m)) for nm, m in path_rows)
+
+        # final point: extra path constraints (shared-end transcriptions) and "final" ones
+        xf, uf, zf = X[:, -1], U[:, -1], Z[:, -1]
+        last = lay.n_uzpts - 1
+        for ci, c in enumerate(ph.path):
+            if c.where == "all" and not tr.shares_end_uz:
+                continue
+            fn = problem.function(f"phases[{i}].path[{ci}].fn")
+            g_parts.append(fn(xf, uf, zf, p))
+            n = fn.numel_out(0)
+            lbg.append(_bvec(c.lb, n))
+            ubg.append(_bvec(c.ub, n))
+            rows.extend(RowInfo(ph.name, last, c.name, m, str(m)) for m in range(n))
+
+        # boundary constraints and terminal cost
+        x0 = X[:, 0]
+        for ci, c in enumerate(ph.boundary):
+            fn = problem.function(f"phases[{i}].boundary[{ci}].fn")
+            g_parts.append(fn(x0, xf, p, T))
+            n = fn.numel_out(0)
+            lbg.append(_bvec(c.lb, n))
+            ubg.append(_bvec(c.ub, n))
+            rows.extend(RowInfo(ph.name, None, c.name, m, str(m)) for m in range(n))
+        phi = problem.function(f"phases[{i}].terminal_cost")
+        if phi is not None:
+            J = J + phi(x0, xf, p, T)
+        ends[ph.name] = (x0, xf, p, T)
+
+    # ---- links
+    for j, lk in enumerate(problem.links):
+        sl = link_slices[lk.name]
+        lo, hi = lk.w_bound_arrays()
+        lbx[sl], ubx[sl] = lo, hi
+        for m in range(lk.n_w):
+            variables[sl.start + m] = VarInfo(lk.name, None, "w", lk.w_names[m])
+        fn = problem.function(f"links[{j}].fn")
+        _, xfb, pbf, _ = ends[lk.before]
+        x0a, _, paf, _ = ends[lk.after]
+        g_parts.append(fn(xfb, pbf, x0a, paf, V[sl]))
+        n = fn.numel_out(0)
+        lbg.append(_bvec(lk.lb, n))
+        ubg.append(_bvec(lk.ub, n))
+        rows.extend(RowInfo(lk.name, None, lk.name, m, str(m)) for m in range(n))
+    if problem.total_duration is not None:
+        g_parts.append(sum(T_all[1:], T_all[0]))
+        lbg.append(np.array([float(problem.total_duration[0])]))
+        ubg.append(np.array([float(problem.total_duration[1])]))
+        rows.append(RowInfo("problem", None, "total_duration", 0, "0"))
+
+    with np.errstate(invalid="ignore"):
+        lbx_s = lbx / scale
+        ubx_s = ubx / scale
+    g = ca.vertcat(*g_parts) if g_parts else ca.MX(0, 1)
+    return NLP(
+        problem=problem, transcription=tr, x=V, f=J * float(problem.objective_scale), g=g,
+        lbx=lbx_s, ubx=ubx_s, lbg=np.concatenate(lbg) if lbg else np.zeros(0),
+        ubg=np.concatenate(ubg) if ubg else np.zeros(0), scale=scale, rows=tuple(rows),
+        variables=tuple(variables), layouts=layouts, link_slices=link_slices,
+        dynamics=dyn_fns, build_time_s=time.perf_counter() - t_start,
+    )
+
+
+def _bvec(v: Any, n: int) -> np.ndarray:
+    a = np.atleast_1d(np.asarray(v, dtype=float)).ravel()
+    return np.full(n, float(a[0])) if a.size == 1 and n != 1 else a

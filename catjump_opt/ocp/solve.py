@@ -1,0 +1,465 @@
+"""Solve a transcribed problem with Ipopt and package the result.
+
+``solve`` never raises because the solver failed: a failed or aborted solve returns a
+:class:`SolveResult` with ``success=False``, Ipopt's status string and the worst constraint
+violation named by phase, node and constraint.  Bad specifications raise ``ConfigError``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, TextIO
+
+import casadi as ca
+import numpy as np
+
+from catjump_opt.errors import ConfigError
+from catjump_opt.ocp.build import NLP, PhaseLayout, PhaseValues, build
+from catjump_opt.ocp.guess import Guess, initial_point
+from catjump_opt.ocp.spec import ProblemSpec
+from catjump_opt.ocp.transcription import HermiteSimpson, Transcription
+from catjump_opt.trajectory import Segment, Trajectory
+
+Progress = Callable[[int, float, float, float, float], None]
+
+_DEFAULT_IPOPT = {"linear_solver": "mumps", "print_level": 0, "sb": "yes",
+                  "hessian_approximation": "exact"}
+_WARM_IPOPT = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9,
+               "warm_start_bound_frac": 1e-9, "warm_start_slack_bound_push": 1e-9,
+               "warm_start_slack_bound_frac": 1e-9, "warm_start_mult_bound_push": 1e-9,
+               "mu_init": 1e-6}
+
+
+@dataclass(frozen=True)
+class Violation:
+    """The worst violation of a constraint row or variable bound.
+
+    Attributes
+    ----------
+    value : float
+        Amount by which the row (or bound) is violated, in the row's own units (0 if none).
+    phase : str
+        Owner: phase name, link name or ``"problem"``.
+    node : int or None
+        Interval (defects) or point index, None for boundary/link rows.
+    constraint : str
+        Constraint name (``defect.simpson``, a path constraint name, ``bound.x``...).
+    component : str
+        Component label (state name for defects and bounds, else the output index).
+    """
+
+    value: float
+    phase: str
+    node: int | None
+    constraint: str
+    component: str
+
+
+@dataclass(frozen=True)
+class PhaseSolution:
+    """Raw solution of one phase on its transcription mesh.
+
+    Attributes
+    ----------
+    values : PhaseValues
+        ``X (n_x, n_xpts)``, ``U``, ``Z (n, n_uzpts)``, ``p``, ``T``.
+    layout : PhaseLayout
+    xdot : ndarray, shape (n_x, n_uzpts)
+        Dynamics evaluated at the ``u``/``z`` points.
+    uz_xcol : ndarray of int, shape (n_uzpts,)
+        State column of each ``u``/``z`` point.
+    t0 : float
+        Start time in s.
+    x_names, u_names, z_names, p_names : tuple of str
+    """
+
+    values: PhaseValues
+    layout: PhaseLayout
+    xdot: np.ndarray
+    uz_xcol: np.ndarray
+    t0: float
+    x_names: tuple[str, ...]
+    u_names: tuple[str, ...]
+    z_names: tuple[str, ...]
+    p_names: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    """Outcome of :func:`solve`.
+
+    Attributes
+    ----------
+    status : str
+        Ipopt's return status (e.g. ``Solve_Succeeded``), or ``Exception: ...``.
+    success : bool
+    iterations : int
+    solve_time_s, build_time_s : float
+        Wall time inside ``nlpsol`` (including solver construction) and spent transcribing.
+    eval_time_s : float
+        Wall time in CasADi function evaluations (objective, constraints, gradients,
+        Jacobian, Hessian) during the solve.
+    ipopt_time_s : float
+        ``solve_time_s - eval_time_s - callback_time_s``: Ipopt itself (linear algebra,
+        line search) and solver setup.
+    callback_time_s : float
+        Wall time in the progress callback.
+    objective : float
+        Unscaled objective ``J``.
+    max_violation : Violation
+    trajectory : Trajectory
+        One segment per phase, rows at the transcription's points.
+    w : dict of link name -> ndarray (n_w,)
+    params : dict of phase name -> dict of parameter name -> float
+    durations : dict of phase name -> float
+    lam_x, lam_g : ndarray
+        Multipliers of the (scaled) NLP, for warm starts.
+    x_nlp : ndarray
+        Scaled decision vector.
+    signature : tuple
+        Mesh signature of the NLP (see ``NLP.mesh_signature``).
+    transcription : Transcription
+    phases : dict of phase name -> PhaseSolution
+    p_names : dict of phase name -> tuple of str
+    """
+
+    status: str
+    success: bool
+    iterations: int
+    solve_time_s: float
+    build_time_s: float
+    eval_time_s: float
+    ipopt_time_s: float
+    callback_time_s: float
+    objective: float
+    max_violation: Violation
+    trajectory: Trajectory
+    w: dict[str, np.ndarray]
+    params: dict[str, dict[str, float]]
+    durations: dict[str, float]
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    x_nlp: np.ndarray
+    signature: tuple
+    transcription: Any
+    phases: dict[str, PhaseSolution] = field(repr=False)
+    p_names: dict[str, tuple[str, ...]] = field(repr=False)
+
+    def dense(self, n_per_interval: int = 10) -> Trajectory:
+        """Trajectory densified with the transcription's own interpolating polynomials.
+
+        Each interval gets ``n_per_interval`` uniformly spaced points (``knot=False``) merged
+        with the transcription's points (``knot=True`` where ``u``/``z`` live, raw values).
+        """
+        if not isinstance(n_per_interval, int) or n_per_interval < 1:
+            raise ConfigError("n_per_interval", f"expected an integer >= 1, got "
+                                                f"{n_per_interval!r}")
+        return Trajectory(tuple(_dense_segment(name, ps, self.transcription, n_per_interval)
+                                for name, ps in self.phases.items()))
+
+
+def print_progress(stream: TextIO | None = None, every: int = 1) -> Progress:
+    """A progress printer for CLIs: one line per ``every`` iterations.
+
+    Returns a callable ``(iteration, objective, inf_pr, inf_du, elapsed_s) -> None``.
+    """
+    out = stream or sys.stdout
+
+    def _print(it: int, obj: float, inf_pr: float, inf_du: float, elapsed: float) -> None:
+        if it == 0:
+            out.write(f"{'iter':>5} {'objective':>14} {'inf_pr':>9} {'inf_du':>9} "
+                      f"{'time[s]':>8}\n")
+        if it % every == 0:
+            out.write(f"{it:5d} {obj:14.7e} {inf_pr:9.2e} {inf_du:9.2e} {elapsed:8.2f}\n")
+            out.flush()
+
+    return _print
+
+
+class _IterationCallback(ca.Callback):
+    """CasADi iteration callback computing unscaled primal/dual infeasibilities."""
+
+    def __init__(self, nlp: NLP, progress: Progress, t0: float):
+        ca.Callback.__init__(self)
+        self._nx = nlp.n_var
+        self._ng = nlp.n_con
+        self._progress = progress
+        self._t0 = t0
+        self._it = 0
+        self._lbx, self._ubx = nlp.lbx, nlp.ubx
+        self._lbg, self._ubg = nlp.lbg, nlp.ubg
+        lam = ca.MX.sym("lam", nlp.n_con)
+        grad = ca.gradient(nlp.f + ca.dot(lam, nlp.g), nlp.x)
+        self._grad = ca.Function("grad_lag", [nlp.x, lam], [grad])
+        self.construct("catjump_progress", {})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        n = ca.nlpsol_out(i)
+        if n == "f":
+            return ca.Sparsity.scalar()
+        if n in ("x", "lam_x"):
+            return ca.Sparsity.dense(self._nx)
+        if n in ("g", "lam_g"):
+            return ca.Sparsity.dense(self._ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg: list) -> list:
+        x = np.asarray(arg[0]).ravel()
+        f = float(arg[1])
+        g = np.asarray(arg[2]).ravel()
+        lam_x = np.asarray(arg[3]).ravel()
+        lam_g = np.asarray(arg[4]).ravel()
+        inf_pr = max(_violation(g, self._lbg, self._ubg).max(initial=0.0),
+                     _violation(x, self._lbx, self._ubx).max(initial=0.0))
+        gl = np.asarray(self._grad(x, lam_g)).ravel() + lam_x
+        inf_du = float(np.abs(gl).max(initial=0.0))
+        self._progress(self._it, f, float(inf_pr), inf_du, time.perf_counter() - self._t0)
+        self._it += 1
+        return [0]
+
+
+def _violation(v: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    with np.errstate(invalid="ignore"):
+        return np.maximum(np.maximum(lo - v, v - hi), 0.0)
+
+
+def _split_options(options: Mapping[str, Any] | None) -> tuple[dict, dict]:
+    """Ipopt options (plain keys or ``ipopt.``-prefixed) and ``casadi.``-prefixed ones."""
+    ipopt, casadi_opts = {}, {}
+    for k, v in (options or {}).items():
+        if not isinstance(k, str):
+            raise ConfigError("options", f"option names must be strings, got {k!r}")
+        if k.startswith("casadi."):
+            casadi_opts[k[len("casadi."):]] = v
+        elif k.startswith("ipopt."):
+            ipopt[k[len("ipopt."):]] = v
+        else:
+            ipopt[k] = v
+    return ipopt, casadi_opts
+
+
+def solve(problem: ProblemSpec, transcription: Transcription | None = None,
+          guess: Guess | None = None, options: Mapping[str, Any] | None = None,
+          progress: Progress | None = None, parallel: str = "serial") -> SolveResult:
+    """Transcribe ``problem`` and solve it with Ipopt (MUMPS, exact Hessian by default).
+
+    Parameters
+    ----------
+    problem : ProblemSpec
+    transcription : HermiteSimpson or Radau, optional
+        Default ``HermiteSimpson()``.
+    guess : Guess, optional
+        See :mod:`catjump_opt.ocp.guess`; ``guess.from_result(previous)`` warm-starts.
+    options : mapping, optional
+        Ipopt options passed through (``{"max_iter": 200, "tol": 1e-9}``; an ``ipopt.``
+        prefix is accepted); keys prefixed ``casadi.`` go to ``nlpsol`` itself.
+    progress : callable, optional
+        Called each iteration with ``(iteration, objective, inf_pr, inf_du, elapsed_s)``;
+        ``inf_pr``/``inf_du`` are the max-norms of the unscaled constraint violation and of
+        the Lagrangian gradient of the NLP.  See :func:`print_progress`.
+    parallel : {"serial", "thread"}
+        Evaluation of the mapped per-interval Functions.
+
+    Returns
+    -------
+    SolveResult
+    """
+    tr = transcription if transcription is not None else HermiteSimpson()
+    nlp = build(problem, tr, parallel=parallel)
+    x0, lam_x0, lam_g0 = initial_point(nlp, guess)
+    ipopt_user, casadi_user = _split_options(options)
+    ipopt_opts = dict(_DEFAULT_IPOPT)
+    if lam_x0 is not None:
+        ipopt_opts.update(_WARM_IPOPT)
+    ipopt_opts.update(ipopt_user)
+    opts: dict[str, Any] = {"print_time": False, "error_on_fail": False}
+    opts.update(casadi_user)
+    opts["ipopt"] = ipopt_opts
+    t_start = time.perf_counter()
+    cb = None
+    if progress is not None:
+        cb = _IterationCallback(nlp, progress, t_start)
+        opts["iteration_callback"] = cb
+    args: dict[str, Any] = {"x0": x0, "lbx": nlp.lbx, "ubx": nlp.ubx, "lbg": nlp.lbg,
+                            "ubg": nlp.ubg}
+    if lam_x0 is not None:
+        args["lam_x0"] = lam_x0
+        args["lam_g0"] = lam_g0
+    status = "Unknown"
+    stats: dict[str, Any] = {}
+    try:
+        solver = ca.nlpsol("catjump_ocp", "ipopt",
+                           {"x": nlp.x, "f": nlp.f, "g": nlp.g}, opts)
+        sol = solver(**args)
+        stats = solver.stats()
+        status = str(stats.get("return_status", "Unknown"))
+        x_opt = np.asarray(sol["x"]).ravel()
+        lam_x = np.asarray(sol["lam_x"]).ravel()
+        lam_g = np.asarray(sol["lam_g"]).ravel()
+        success = bool(stats.get("success", False))
+    except RuntimeError as exc:
+        status = f"Exception: {exc}".splitlines()[0][:300]
+        x_opt, lam_x, lam_g = x0, np.zeros(nlp.n_var), np.zeros(nlp.n_con)
+        success = False
+    solve_time = time.perf_counter() - t_start
+    eval_time = sum(float(v) for k, v in stats.items() if k.startswith("t_wall_nlp_"))
+    cb_time = float(stats.get("t_wall_callback_fun", 0.0))
+    return _package(nlp, x_opt, lam_x, lam_g, status, success,
+                    int(stats.get("iter_count", 0)), solve_time, eval_time, cb_time)
+
+
+def _package(nlp: NLP, x_opt: np.ndarray, lam_x: np.ndarray, lam_g: np.ndarray, status: str,
+             success: bool, iterations: int, solve_time: float, eval_time: float,
+             cb_time: float) -> SolveResult:
+    f_fn = ca.Function("fg", [nlp.x], [nlp.f, nlp.g])
+    f_val, g_val = f_fn(x_opt)
+    g_val = np.asarray(g_val).ravel()
+    objective = float(f_val) / float(nlp.problem.objective_scale)
+    viol = _worst_violation(nlp, x_opt, g_val)
+    values, w = nlp.unpack(x_opt)
+    phases: dict[str, PhaseSolution] = {}
+    t0 = 0.0
+    for ph in nlp.problem.phases:
+        lay = nlp.layouts[ph.name]
+        pv = values[ph.name]
+        uz_xcol = _uz_xcol(lay, nlp.transcription)
+        xdot = _eval_dynamics(nlp.dynamics[ph.name], pv, uz_xcol)
+        phases[ph.name] = PhaseSolution(values=pv, layout=lay, xdot=xdot, uz_xcol=uz_xcol,
+                                        t0=t0, x_names=ph.x_names, u_names=ph.u_names,
+                                        z_names=ph.z_names, p_names=ph.p_names)
+        t0 += pv.T
+    traj = Trajectory(tuple(_raw_segment(n, ps, nlp.transcription) for n, ps in phases.items()))
+    return SolveResult(
+        status=status, success=success, iterations=iterations, solve_time_s=solve_time,
+        build_time_s=nlp.build_time_s, eval_time_s=eval_time,
+        ipopt_time_s=max(solve_time - eval_time - cb_time, 0.0), callback_time_s=cb_time,
+        objective=objective, max_violation=viol, trajectory=traj, w=w,
+        params={n: dict(zip(ps.p_names, ps.values.p.tolist(), strict=True))
+                for n, ps in phases.items()},
+        durations={n: ps.values.T for n, ps in phases.items()},
+        lam_x=lam_x, lam_g=lam_g, x_nlp=x_opt, signature=nlp.mesh_signature(),
+        transcription=nlp.transcription, phases=phases,
+        p_names={n: ps.p_names for n, ps in phases.items()},
+    )
+
+
+def _worst_violation(nlp: NLP, x_opt: np.ndarray, g_val: np.ndarray) -> Violation:
+    best = Violation(0.0, "", None, "", "")
+    if g_val.size:
+        vg = _violation(g_val, nlp.lbg, nlp.ubg)
+        i = int(np.argmax(vg))
+        if vg[i] > 0:
+            r = nlp.rows[i]
+            best = Violation(float(vg[i]), r.owner, r.node, r.name, r.label)
+    vx = _violation(x_opt, nlp.lbx, nlp.ubx) * nlp.scale
+    if vx.size:
+        i = int(np.argmax(vx))
+        if vx[i] > best.value:
+            v = nlp.variables[i]
+            best = Violation(float(vx[i]), v.owner, v.node, f"bound.{v.kind}", v.name)
+    return best
+
+
+def _uz_xcol(lay: PhaseLayout, tr: Transcription) -> np.ndarray:
+    n_uo = len(tr.uz_tau)
+    cols = lay.x_cols[:, list(tr.uz_x_col[:n_uo])].ravel()
+    if tr.shares_end_uz:
+        cols = np.concatenate([cols, [lay.n_xpts - 1]])
+    return cols.astype(int)
+
+
+def _eval_dynamics(dyn: ca.Function, pv: PhaseValues, uz_xcol: np.ndarray) -> np.ndarray:
+    n = uz_xcol.size
+    fm = dyn.map(n)
+    out = fm(pv.X[:, uz_xcol], pv.U, pv.Z, pv.p)
+    return np.asarray(out, dtype=float).reshape(pv.X.shape[0], n)
+
+
+def _raw_segment(name: str, ps: PhaseSolution, tr: Transcription) -> Segment:
+    """Rows at the state points; ``u``/``z`` from their points, interpolated elsewhere."""
+    lay, pv = ps.layout, ps.values
+    T = pv.T
+    t = ps.t0 + lay.s_x * T
+    U = np.zeros((lay.n_u, lay.n_xpts))
+    Z = np.zeros((lay.n_z, lay.n_xpts))
+    knot = np.zeros(lay.n_xpts, dtype=bool)
+    U[:, ps.uz_xcol] = pv.U
+    Z[:, ps.uz_xcol] = pv.Z
+    knot[ps.uz_xcol] = True
+    missing = np.nonzero(~knot)[0]
+    n_xo = len(tr.x_tau)
+    for c in missing:
+        k = min(c // n_xo, lay.n_intervals - 1)
+        tau = np.array([(lay.s_x[c] * lay.n_intervals) - k])
+        _, u, z = _interval_poly(ps, tr, k, tau)
+        U[:, c], Z[:, c] = u[0], z[0]
+    return Segment(name=name, t=t, x=pv.X.T, u=U.T, z=Z.T, knot=knot, x_names=ps.x_names,
+                   u_names=ps.u_names, z_names=ps.z_names,
+                   params=dict(zip(ps.p_names, pv.p.tolist(), strict=True)))
+
+
+def _interval_poly(ps: PhaseSolution, tr: Transcription, k: int, tau: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    lay, pv = ps.layout, ps.values
+    h = pv.T / lay.n_intervals
+    X = pv.X[:, lay.x_cols[k]]
+    uc = lay.uz_cols[k]
+    return tr.interpolate(X, pv.U[:, uc], pv.Z[:, uc], ps.xdot[:, uc], tau, h)
+
+
+def _dense_segment(name: str, ps: PhaseSolution, tr: Transcription, n: int) -> Segment:
+    lay, pv = ps.layout, ps.values
+    N = lay.n_intervals
+    h = pv.T / N
+    own_x = np.asarray(tr.x_tau)
+    uz_t = np.asarray(tr.uz_tau)
+    ts, xs, us, zs, kn = [], [], [], [], []
+    for k in range(N):
+        grid = np.linspace(0.0, 1.0, n + 1)[:-1]
+        taus = np.unique(np.concatenate([grid, own_x, uz_t[uz_t < 1.0]]))
+        x, u, z = _interval_poly(ps, tr, k, taus)
+        is_knot = np.array([np.any(np.abs(uz_t - s) < 1e-12) for s in taus])
+        # raw values at the transcription's own points
+        for m, s in enumerate(taus):
+            jx = np.nonzero(np.abs(own_x - s) < 1e-12)[0]
+            if jx.size:
+                x[m] = pv.X[:, lay.x_cols[k, jx[0]]]
+            ju = np.nonzero(np.abs(uz_t - s) < 1e-12)[0]
+            if ju.size:
+                u[m] = pv.U[:, lay.uz_cols[k, ju[0]]]
+                z[m] = pv.Z[:, lay.uz_cols[k, ju[0]]]
+            elif s == 0.0 and k > 0 and not tr.shares_end_uz:
+                # an interior knot carries the u/z of the interval ending there
+                u[m] = pv.U[:, lay.uz_cols[k - 1, -1]]
+                z[m] = pv.Z[:, lay.uz_cols[k - 1, -1]]
+                is_knot[m] = True
+        ts.append(ps.t0 + (k + taus) * h)
+        xs.append(x)
+        us.append(u)
+        zs.append(z)
+        kn.append(is_knot)
+    # final point of the phase
+    ts.append(np.array([ps.t0 + pv.T]))
+    xs.append(pv.X[:, -1][None, :])
+    us.append(pv.U[:, -1][None, :] if lay.n_uzpts else np.zeros((1, lay.n_u)))
+    zs.append(pv.Z[:, -1][None, :] if lay.n_uzpts else np.zeros((1, lay.n_z)))
+    kn.append(np.array([True]))
+    return Segment(name=name, t=np.concatenate(ts), x=np.vstack(xs), u=np.vstack(us),
+                   z=np.vstack(zs), knot=np.concatenate(kn), x_names=ps.x_names,
+                   u_names=ps.u_names, z_names=ps.z_names,
+                   params=dict(zip(ps.p_names, pv.p.tolist(), strict=True)))
