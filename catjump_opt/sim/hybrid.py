@@ -54,6 +54,10 @@ class RunOptions:
         Width of the final event bracket [s].
     max_events : int
         Refuse (Zeno) runs with more events than this.
+    guard_zero_tol : float
+        Re-arming hysteresis: a guard whose value is within this of zero when a mode is entered
+        (e.g. the gap of a toe that has just lifted off) cannot fire until it has left zero by
+        more than this on its untriggered side; prevents spurious zero-velocity re-contacts.
     max_state_norm : float
         A state with a larger infinity norm counts as diverged.
     """
@@ -62,6 +66,7 @@ class RunOptions:
     event_tol: float = 1e-10
     max_events: int = 10000
     max_state_norm: float = 1e8
+    guard_zero_tol: float = 1e-10
 
     def __post_init__(self) -> None:
         if self.max_step is not None and not (self.max_step > 0 and math.isfinite(self.max_step)):
@@ -220,6 +225,7 @@ class Simulator:
         fresh = True  # u_ctrl was just evaluated at t
         k_tick = 1
         g_prev: np.ndarray | None = None  # guards at the end of the previous accepted step
+        armed: np.ndarray | None = None  # guards allowed to fire (see RunOptions)
         status, message = "t_final", "reached the final time"
         n_steps = n_calls = 0
         span_eps = 1e-12 * max(1.0, abs(tf))
@@ -241,14 +247,16 @@ class Simulator:
             fill_inputs(u)
             x1, g_start, g1 = self._step(rt, x, u, h, t, opts)
             n_calls += 1
+            if armed is None:
+                armed = _armed(g_start, rt.directions, opts.guard_zero_tol)
             event = None
             if g_prev is not None and g_start.size:
                 # an input jump at t may move an input-dependent guard across zero
-                jumped = crossed_any(g_prev, g_start, rt.directions)
+                jumped = [i for i in crossed_any(g_prev, g_start, rt.directions) if armed[i]]
                 if len(jumped):
                     event = (0.0, int(jumped[0]), x.copy())
             if event is None and g1.size:
-                fired = crossed_any(g_start, g1, rt.directions)
+                fired = [i for i in crossed_any(g_start, g1, rt.directions) if armed[i]]
                 if len(fired):
                     s_best, i_best, n_loc = self._locate(rt, x, u, h, g_start, g1, fired, t,
                                                          opts)
@@ -288,10 +296,13 @@ class Simulator:
                 rt, x, t = rt_new, xp, te
                 record(t, x, new_mode)
                 g_prev = None
+                armed = None  # set from the first step's start values
                 continue
             if rt.python_project:
                 x1 = self._project(rt, x1, t_next)
             x, t, g_prev = x1, t_next, g1
+            if not armed.all():
+                armed |= _armed(g1, rt.directions, opts.guard_zero_tol)
             n_steps += 1
             record(t, x, rt.mode.name)
             if any(bool(c(t, x, rt.mode.name)) for c in stop_when):
@@ -371,6 +382,11 @@ class Simulator:
             raise SimulationError(f"event location failed at t={t:.9g} s in mode "
                                   f"{rt.mode.name!r}")
         return best_s, best_i, n_total
+
+
+def _armed(g: np.ndarray, directions: np.ndarray, tol: float) -> np.ndarray:
+    """Guards clearly on their untriggered side (boolean array)."""
+    return np.where(directions < 0, g > tol, np.where(directions > 0, g < -tol, np.abs(g) > tol))
 
 
 def simulate(system: HybridSystem, x0: np.ndarray, mode: str, t_span: tuple[float, float],

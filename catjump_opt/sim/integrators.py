@@ -6,7 +6,11 @@ so a single CasADi integrator object integrates any step length ``h`` with ``u``
 
 * ``"cvodes"``: variable-order BDF/Adams (SUNDIALS) with ``abstol``/``reltol``;
 * ``"rk"``: classical fixed-step RK4 with ``n_substeps`` sub-steps per call;
-* ``"collocation"``: fixed-step Legendre collocation (``degree``) with ``n_substeps`` elements.
+* ``"collocation"``: fixed-step Legendre collocation (``degree``) with ``n_substeps`` elements;
+* ``"rk4"``: the same classical RK4 as ``"rk"`` but written out as one MX expression fused with
+  the projection and the guards (no CasADi integrator object); optionally JIT-compiled with
+  ``jit=True`` (needs a C compiler; the generated files are temporary and removed).  This is the
+  fast path: on the robot it is ~3x cheaper per step than ``"rk"`` without JIT.
 
 Fixed-step schemes re-integrating a shorter step (event location) use ``n_substeps`` sub-steps
 of that shorter step, so they are at least as accurate there as on the full step.
@@ -23,7 +27,7 @@ import numpy as np
 
 from catjump_opt.errors import ConfigError
 
-METHODS = ("cvodes", "rk", "collocation")
+METHODS = ("cvodes", "rk", "collocation", "rk4")
 
 
 @dataclass(frozen=True)
@@ -32,7 +36,7 @@ class IntegratorOptions:
 
     Parameters
     ----------
-    method : {"cvodes", "rk", "collocation"}
+    method : {"cvodes", "rk", "collocation", "rk4"}
         Scheme (see module docstring).
     abstol, reltol : float
         CVODES tolerances.
@@ -40,6 +44,8 @@ class IntegratorOptions:
         Sub-steps (RK4) or finite elements (collocation) per integrator call.
     degree : int
         Collocation degree.
+    jit : bool
+        JIT-compile the step Function (C compiler ``gcc`` via CasADi's ``shell`` compiler).
     """
 
     method: str = "cvodes"
@@ -47,6 +53,7 @@ class IntegratorOptions:
     reltol: float = 1e-10
     n_substeps: int = 1
     degree: int = 3
+    jit: bool = False
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -61,6 +68,8 @@ class IntegratorOptions:
             raise ConfigError("integrator.degree", f"must be >= 1, got {self.degree!r}")
 
     def casadi_options(self) -> dict:
+        if self.method == "rk4":
+            return {}
         if self.method == "cvodes":
             return {"abstol": self.abstol, "reltol": self.reltol, "max_num_steps": 100000,
                     "show_eval_warnings": False}
@@ -69,6 +78,38 @@ class IntegratorOptions:
         return {"number_of_finite_elements": int(self.n_substeps),
                 "interpolation_order": int(self.degree), "simplify": True,
                 "rootfinder": "fast_newton"}
+
+
+class FastCall:
+    """Evaluate a CasADi Function through preallocated numpy buffers (``Function.buffer``).
+
+    Avoids the ~10-20 us per-argument DM conversions of ``Function.call``; outputs are
+    returned as fresh copies (the buffers are reused by the next call).  Not re-entrant.
+    """
+
+    def __init__(self, fn: ca.Function):
+        self.fn = fn
+        self._ins = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self._outs = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        for i in range(fn.n_in()):
+            if fn.nnz_in(i) != fn.numel_in(i):
+                raise ValueError(f"{fn.name()}: input {i} must be dense")
+        for i in range(fn.n_out()):
+            if fn.nnz_out(i) != fn.numel_out(i):
+                raise ValueError(f"{fn.name()}: output {i} must be dense")
+        self._buf, self._eval = fn.buffer()
+        for i, a in enumerate(self._ins):
+            self._buf.set_arg(i, memoryview(a))
+        for i, a in enumerate(self._outs):
+            self._buf.set_res(i, memoryview(a))
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        for a, v in zip(self._ins, args, strict=True):
+            a[:] = v
+        self._eval()
+        if self._buf.ret() != 0:
+            raise RuntimeError(f"evaluation of {self.fn.name()} failed")
+        return [o.copy() for o in self._outs]
 
 
 class Stepper:
@@ -99,12 +140,26 @@ class Stepper:
         ode = h * ca.reshape(dynamics(ca.reshape(x, dynamics.size_in(0)),
                                       ca.reshape(u, dynamics.size_in(1))), nx, 1)
         safe = "".join(c if c.isalnum() else "_" for c in name)
-        integ = ca.integrator(f"I_{safe}", options.method, {"x": x, "p": p, "ode": ode},
-                              0.0, 1.0, options.casadi_options())
+        if options.method != "rk4":
+            integ = ca.integrator(f"I_{safe}", options.method, {"x": x, "p": p, "ode": ode},
+                                  0.0, 1.0, options.casadi_options())
         x0 = ca.MX.sym("x0", nx)
         uu = ca.MX.sym("u", nu)
         hh = ca.MX.sym("h")
-        xf = integ(x0=x0, p=ca.vertcat(uu, hh))["xf"]
+        if options.method == "rk4":
+            def f(xx):
+                return ca.reshape(dynamics(ca.reshape(xx, dynamics.size_in(0)),
+                                           ca.reshape(uu, dynamics.size_in(1))), nx, 1)
+
+            xf, hs = x0, hh / int(options.n_substeps)
+            for _ in range(int(options.n_substeps)):
+                k1 = f(xf)
+                k2 = f(xf + hs / 2 * k1)
+                k3 = f(xf + hs / 2 * k2)
+                k4 = f(xf + hs * k3)
+                xf = xf + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        else:
+            xf = integ(x0=x0, p=ca.vertcat(uu, hh))["xf"]
         if project_fn is not None:
             xf = ca.vec(project_fn(xf))
         outs = [xf]
@@ -112,8 +167,15 @@ class Stepper:
             outs += [ca.vec(guard_fn(x0, uu)), ca.vec(guard_fn(xf, uu))]
         else:
             outs += [ca.MX(0, 1), ca.MX(0, 1)]
-        self._step = ca.Function(f"step_{safe}", [x0, uu, hh], outs, {"cse": True})
+        fopts: dict = {"cse": True}
+        if options.jit:
+            fopts.update({"jit": True, "compiler": "shell", "jit_temp_suffix": True,
+                          "jit_cleanup": True,
+                          "jit_options": {"flags": ["-O1"], "verbose": False}})
+        self._step = ca.Function(f"step_{safe}", [x0, uu, hh], outs, fopts)
         self._guards = guard_fn
+        self._fast_step = FastCall(self._step)
+        self._fast_guards = FastCall(guard_fn) if guard_fn is not None else None
 
     def step(self, x: np.ndarray, u: np.ndarray,
              h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -127,14 +189,14 @@ class Stepper:
 
         Raises ``RuntimeError`` if the CasADi integrator fails.
         """
-        xf, g0, g1 = self._step.call([ca.DM(x), ca.DM(u), ca.DM(h)])
-        return xf.full().ravel(), g0.full().ravel(), g1.full().ravel()
+        xf, g0, g1 = self._fast_step(x, u, h)
+        return xf, g0, g1
 
     def guards(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Guard values at ``x`` (k,)."""
-        if self._guards is None:
+        if self._fast_guards is None:
             return np.zeros(0)
-        return np.asarray(self._guards.call([ca.DM(x), ca.DM(u)])[0].full()).ravel()
+        return self._fast_guards(x, u)[0]
 
 
 def stack_guards(guards, nx: int, nu: int, name: str) -> ca.Function | None:

@@ -45,7 +45,7 @@ def _ball(e: float, terminal: bool = False) -> HybridSystem:
     return HybridSystem((Mode("flight", _ball_dynamics(), (guard,)),), nx=2, nu=1)
 
 
-@pytest.mark.parametrize("method", ["cvodes", "rk", "collocation"])
+@pytest.mark.parametrize("method", ["cvodes", "rk", "collocation", "rk4"])
 def test_drop_with_zero_restitution_stops_at_analytic_time(method):
     h0 = 0.7
     res = simulate(_ball(0.0, terminal=True), np.array([h0, 0.0]), "flight", (0.0, 2.0),
