@@ -97,14 +97,17 @@ class SolveResult:
         Ipopt's return status (e.g. ``Solve_Succeeded``), or ``Exception: ...``.
     success : bool
     iterations : int
-    solve_time_s, build_time_s : float
-        Wall time inside ``nlpsol`` (including solver construction) and spent transcribing.
+    solve_time_s : float
+        Wall time of the Ipopt run (the call of the constructed solver).
+    build_time_s : float
+        Wall time of the setup: transcription (:func:`build`) plus ``nlpsol`` construction
+        (derivative graphs, sparsity patterns).
     eval_time_s : float
         Wall time in CasADi function evaluations (objective, constraints, gradients,
-        Jacobian, Hessian) during the solve.
+        Jacobian, Hessian) during the run (sum of the solver's ``t_wall_nlp_*`` stats).
     ipopt_time_s : float
-        ``solve_time_s - eval_time_s - callback_time_s``: Ipopt itself (linear algebra,
-        line search) and solver setup.
+        ``solve_time_s - eval_time_s - callback_time_s``: Ipopt itself (MUMPS linear
+        algebra, line search, bookkeeping).
     callback_time_s : float
         Wall time in the progress callback.
     objective : float
@@ -302,9 +305,11 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
         args["lam_g0"] = lam_g0
     status = "Unknown"
     stats: dict[str, Any] = {}
+    setup_time = 0.0
     try:
         solver = ca.nlpsol("catjump_ocp", "ipopt",
                            {"x": nlp.x, "f": nlp.f, "g": nlp.g}, opts)
+        setup_time = time.perf_counter() - t_start
         sol = solver(**args)
         stats = solver.stats()
         status = str(stats.get("return_status", "Unknown"))
@@ -316,16 +321,17 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
         status = f"Exception: {exc}".splitlines()[0][:300]
         x_opt, lam_x, lam_g = x0, np.zeros(nlp.n_var), np.zeros(nlp.n_con)
         success = False
-    solve_time = time.perf_counter() - t_start
+    solve_time = time.perf_counter() - t_start - setup_time
     eval_time = sum(float(v) for k, v in stats.items() if k.startswith("t_wall_nlp_"))
     cb_time = float(stats.get("t_wall_callback_fun", 0.0))
     return _package(nlp, x_opt, lam_x, lam_g, status, success,
-                    int(stats.get("iter_count", 0)), solve_time, eval_time, cb_time)
+                    int(stats.get("iter_count", 0)), solve_time, eval_time, cb_time,
+                    nlp.build_time_s + setup_time)
 
 
 def _package(nlp: NLP, x_opt: np.ndarray, lam_x: np.ndarray, lam_g: np.ndarray, status: str,
              success: bool, iterations: int, solve_time: float, eval_time: float,
-             cb_time: float) -> SolveResult:
+             cb_time: float, build_time: float) -> SolveResult:
     f_fn = ca.Function("fg", [nlp.x], [nlp.f, nlp.g])
     f_val, g_val = f_fn(x_opt)
     g_val = np.asarray(g_val).ravel()
@@ -346,7 +352,7 @@ def _package(nlp: NLP, x_opt: np.ndarray, lam_x: np.ndarray, lam_g: np.ndarray, 
     traj = Trajectory(tuple(_raw_segment(n, ps, nlp.transcription) for n, ps in phases.items()))
     return SolveResult(
         status=status, success=success, iterations=iterations, solve_time_s=solve_time,
-        build_time_s=nlp.build_time_s, eval_time_s=eval_time,
+        build_time_s=build_time, eval_time_s=eval_time,
         ipopt_time_s=max(solve_time - eval_time - cb_time, 0.0), callback_time_s=cb_time,
         objective=objective, max_violation=viol, trajectory=traj, w=w,
         params={n: dict(zip(ps.p_names, ps.values.p.tolist(), strict=True))

@@ -184,9 +184,13 @@ class Radau:
 
     @property
     def weights(self) -> tuple[float, ...]:
-        nodes = np.concatenate([[0.0], self._tau])
-        _, _, B = ca.collocation_coeff(nodes[1:].tolist())
-        return tuple(np.asarray(B, dtype=float).ravel().tolist())
+        tau = self._tau
+        w = []
+        for j in range(tau.size):
+            others = np.delete(tau, j)
+            coef = np.atleast_1d(np.poly(others)) / np.prod(tau[j] - others)
+            w.append(float(np.polyval(np.polyint(coef), 1.0)))
+        return tuple(w)
 
     @property
     def defect_names(self) -> tuple[str, ...]:

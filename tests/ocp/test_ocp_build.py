@@ -1,0 +1,148 @@
+"""NLP assembly: naming tables, packing, scaling, parameters, options, progress, timing."""
+
+from __future__ import annotations
+
+import io
+
+import casadi as ca
+import numpy as np
+import pytest
+from ocp_problems import L_BD, brachistochrone, bryson_denham, double_integrator
+
+from catjump_opt.ocp import (
+    BoundaryConstraint,
+    HermiteSimpson,
+    PathConstraint,
+    PhaseSpec,
+    PhaseValues,
+    ProblemSpec,
+    Radau,
+    build,
+    print_progress,
+    solve,
+)
+
+
+@pytest.mark.parametrize("tr", [HermiteSimpson(), Radau(3)], ids=lambda t: t.name)
+def test_row_and_variable_tables(tr):
+    n = 5
+    pb = bryson_denham(n)
+    nlp = build(pb, tr)
+    assert len(nlp.rows) == nlp.n_con and len(nlp.variables) == nlp.n_var
+    defects = [r for r in nlp.rows if r.name.startswith("defect.")]
+    assert len(defects) == n * len(tr.defect_names) * 2
+    assert {r.node for r in defects} == set(range(n))
+    assert {r.label for r in defects} == {"x", "v"}
+    n_xpts = n * len(tr.x_tau) + 1
+    n_uz = n * len(tr.uz_tau) + (1 if tr.shares_end_uz else 0)
+    kinds = [v.kind for v in nlp.variables]
+    assert kinds.count("x") == 2 * n_xpts and kinds.count("u") == n_uz
+    assert kinds.count("T") == 1
+    assert nlp.variables[0] == nlp.variables[0].__class__("arc", 0, "x", "x")
+    assert nlp.variables[1].name == "v" and nlp.variables[2].node == 1
+
+
+def test_pack_unpack_round_trip_with_scaling():
+    ph = double_integrator("a", 3, (0.5, 2.0), x_scale=[2.0, 0.5], u_scale=[10.0],
+                           p_names=("k",))
+    pb = ProblemSpec((ph,))
+    nlp = build(pb, Radau(2))
+    rng = np.random.default_rng(0)
+    lay = nlp.layouts["a"]
+    pv = PhaseValues(X=rng.normal(size=(2, lay.n_xpts)), U=rng.normal(size=(1, lay.n_uzpts)),
+                     Z=np.zeros((0, lay.n_uzpts)), p=np.array([0.3]), T=1.2)
+    v = nlp.pack({"a": pv})
+    back, links = nlp.unpack(v)
+    np.testing.assert_allclose(back["a"].X, pv.X)
+    np.testing.assert_allclose(back["a"].U, pv.U)
+    assert back["a"].T == 1.2 and back["a"].p[0] == 0.3 and links == {}
+    # the NLP sees v / scale
+    np.testing.assert_allclose(v[:2], pv.X[:, 0] / [2.0, 0.5])
+
+
+def test_scaling_and_objective_scale_do_not_change_the_optimum():
+    tight = {"tol": 1e-12}
+    ref = solve(bryson_denham(20), HermiteSimpson(), options=tight)
+    scaled = solve(bryson_denham(20, x_scale=[0.1, 3.0], u_scale=[7.0]), HermiteSimpson(),
+                   options=tight)
+    pb = bryson_denham(20)
+    pb2 = ProblemSpec(pb.phases, objective_scale=0.01)
+    obj_scaled = solve(pb2, HermiteSimpson(), options=tight)
+    for r in (scaled, obj_scaled):
+        assert r.success
+        assert r.objective == pytest.approx(ref.objective, rel=1e-6)
+        np.testing.assert_allclose(r.trajectory.segment("arc").x, ref.trajectory.segment("arc").x,
+                                   atol=1e-5)
+
+
+def test_threaded_map_gives_the_same_solution():
+    a = solve(brachistochrone(20), HermiteSimpson())
+    b = solve(brachistochrone(20), HermiteSimpson(), parallel="thread")
+    assert b.success and b.objective == pytest.approx(a.objective, abs=1e-10)
+
+
+def test_phase_parameter_and_final_path_constraint():
+    """x'' = a (a: phase parameter), x(0)=v(0)=0; x(1) = 0.5 imposed as a 'final' path
+    constraint; min (a - 3)^2 + v(1)^2.  Closed form: v(1) = a, 2 x(1) = a => a = 1."""
+    ph = PhaseSpec(name="push", x_names=("x", "v"), u_names=(), p_names=("a",),
+                   dynamics=lambda x, u, z, p: ca.vertcat(x[1], p[0]), n_intervals=4,
+                   duration=(1.0, 1.0), x0_bounds=([0, 0], [0, 0]), p_bounds=([-10], [10]),
+                   path=(PathConstraint("land", lambda x, u, z, p: x[0] - 0.5, 0, 0,
+                                        where="final"),),
+                   terminal_cost=lambda x0, xf, p, T: (p[0] - 3) ** 2 + xf[1] ** 2)
+    for tr in (HermiteSimpson(), Radau(3)):
+        r = solve(ProblemSpec((ph,)), tr)
+        assert r.success, r.status
+        assert r.params["push"]["a"] == pytest.approx(1.0, abs=1e-8)
+        assert r.trajectory.segment("push").params == {"a": pytest.approx(1.0, abs=1e-8)}
+        assert r.objective == pytest.approx(5.0, abs=1e-8)
+        nlp = build(ProblemSpec((ph,)), tr)
+        final_rows = [row for row in nlp.rows if row.name == "land"]
+        assert len(final_rows) == 1 and final_rows[0].node == nlp.layouts["push"].n_uzpts - 1
+
+
+def test_boundary_constraint_with_duration():
+    """Free-time double integrator with T >= 2 imposed by a boundary constraint on T:
+    min int u^2/2 rest-to-rest over 1 m is 12/T^3, so T hits its upper bound 3."""
+    ph = double_integrator("a", 10, (0.5, 3.0), x0=([0, 0], [0, 0]), xf=([1, 0], [1, 0]),
+                           boundary=(BoundaryConstraint("slow", lambda x0, xf, p, T: T, 2.0,
+                                                        np.inf),))
+    r = solve(ProblemSpec((ph,)), HermiteSimpson())
+    assert r.success
+    assert r.durations["a"] == pytest.approx(3.0, abs=1e-6)
+    assert r.objective == pytest.approx(6.0 / 27.0, rel=1e-6)  # 1/2 * 12/T^3
+
+
+def test_progress_callback_and_timing():
+    calls = []
+    r = solve(bryson_denham(20), HermiteSimpson(), progress=lambda *a: calls.append(a))
+    assert r.success
+    its = [c[0] for c in calls]
+    assert its == list(range(len(its))) and len(its) == r.iterations + 1
+    assert calls[-1][1] == pytest.approx(r.objective, rel=1e-8)
+    assert calls[-1][2] < 1e-7 and calls[-1][3] < 1e-6
+    assert calls[0][2] > 1e-3  # initial guess violates the boundary conditions
+    assert all(c[4] >= 0 for c in calls)
+    assert r.eval_time_s > 0 and r.ipopt_time_s >= 0 and r.build_time_s > 0
+    assert r.eval_time_s + r.ipopt_time_s + r.callback_time_s == pytest.approx(r.solve_time_s,
+                                                                               rel=1e-6)
+    out = io.StringIO()
+    solve(bryson_denham(8), HermiteSimpson(), progress=print_progress(out))
+    lines = out.getvalue().splitlines()
+    assert lines[0].split() == ["iter", "objective", "inf_pr", "inf_du", "time[s]"]
+    assert len(lines) >= 3 and lines[1].split()[0] == "0"
+
+
+def test_large_problem_sets_up_in_seconds():
+    r = solve(brachistochrone(2000), HermiteSimpson(), options={"max_iter": 0})
+    assert r.x_nlp.size == 3 * 4001 + 4001 + 1
+    assert r.build_time_s < 10.0
+    assert not r.success and r.status == "Maximum_Iterations_Exceeded"
+
+
+def test_state_bound_violation_is_reported_by_name():
+    r = solve(bryson_denham(10), HermiteSimpson(), options={"max_iter": 0})
+    v = r.max_violation
+    assert v.value > 0 and v.phase == "arc"
+    assert v.constraint.startswith("defect.") or v.constraint.startswith("bound.")
+    assert L_BD > 0
