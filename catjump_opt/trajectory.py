@@ -112,10 +112,11 @@ class Segment:
             out.append(np.column_stack([np.interp(tt, tk, a[:, j]) for j in range(a.shape[1])]))
         return out[0], out[1], out[2]
 
-    def to_dict(self) -> dict[str, Any]:
-        """Plain arrays and lists (no custom types)."""
-        return {"name": self.name, "t": self.t.copy(), "x": self.x.copy(), "u": self.u.copy(),
-                "z": self.z.copy(), "knot": self.knot.copy(), "x_names": list(self.x_names),
+    def to_dict(self, lists: bool = False) -> dict[str, Any]:
+        """Plain numpy arrays and lists of names (``lists=True``: nested lists, for JSON)."""
+        conv = (lambda a: a.tolist()) if lists else (lambda a: a.copy())
+        return {"name": self.name, "t": conv(self.t), "x": conv(self.x), "u": conv(self.u),
+                "z": conv(self.z), "knot": conv(self.knot), "x_names": list(self.x_names),
                 "u_names": list(self.u_names), "z_names": list(self.z_names),
                 "params": dict(self.params)}
 
@@ -243,9 +244,9 @@ class Trajectory:
             x[idx], u[idx], z[idx] = xs, us, zs
         return TrajectorySample(t=tt, phase=tuple(names), x=x, u=u, z=z)
 
-    def to_dict(self) -> dict[str, Any]:
-        """``{"segments": [segment dicts]}`` with plain numpy arrays and lists."""
-        return {"segments": [s.to_dict() for s in self.segments]}
+    def to_dict(self, lists: bool = False) -> dict[str, Any]:
+        """``{"segments": [segment dicts]}``; ``lists=True`` gives JSON-ready nested lists."""
+        return {"segments": [s.to_dict(lists) for s in self.segments]}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Trajectory:

@@ -19,6 +19,8 @@ link rows and the optional total-duration row.  Every row and every variable is 
 
 from __future__ import annotations
 
+import hashlib
+import os
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -245,7 +247,7 @@ class NLP:
         """Hashable description of the mesh and variable/row layout (for warm starts)."""
         return (repr(self.transcription), self.n_var, self.n_con,
                 tuple((n, lay.n_intervals) for n, lay in self.layouts.items()),
-                tuple(self.link_slices))
+                tuple(self.link_slices), hashlib.sha1(self.scale.tobytes()).hexdigest())
 
 
 def phase_layout(ph: PhaseSpec, tr: Transcription, offset: int) -> PhaseLayout:
@@ -407,7 +409,8 @@ def build(problem: ProblemSpec, transcription: Transcription,
             f_int, path_rows = _interval_function(problem, i, ph, tr, ca.SX)
         except RuntimeError:
             f_int, path_rows = _interval_function(problem, i, ph, tr, ca.MX)
-        fmap = f_int.map(N, parallel)
+        fmap = f_int.map(N, "serial") if parallel == "serial" else \
+            f_int.map(N, "thread", max(1, min(N, os.cpu_count() or 1)))
         xc = lay.x_cols.ravel().tolist()
         uc = lay.uz_cols.ravel().tolist()
         D, P, C = fmap(X[:, xc], U[:, uc], Z[:, uc], p, h)

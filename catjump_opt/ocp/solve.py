@@ -309,7 +309,11 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     try:
         solver = ca.nlpsol("catjump_ocp", "ipopt",
                            {"x": nlp.x, "f": nlp.f, "g": nlp.g}, opts)
-        setup_time = time.perf_counter() - t_start
+    except RuntimeError as exc:
+        raise ConfigError("options", f"the solver could not be created: "
+                                     f"{str(exc).splitlines()[-1][:300]}") from exc
+    setup_time = time.perf_counter() - t_start
+    try:
         sol = solver(**args)
         stats = solver.stats()
         status = str(stats.get("return_status", "Unknown"))

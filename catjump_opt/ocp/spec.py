@@ -78,9 +78,11 @@ class BoundaryConstraint:
     ub: Any
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class PhaseSpec:
     """One phase: a semi-explicit DAE on a time interval of (possibly free) duration.
+
+    All fields are keyword-only.
 
     Parameters
     ----------

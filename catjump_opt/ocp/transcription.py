@@ -12,7 +12,8 @@ An interval of length ``h`` is described on normalised time ``tau`` in ``[0, 1]`
 * ``weights[j]``: quadrature weights on those columns, ``int_0^1 L dtau ~ sum_j w_j L_j``.
 * ``defects(X, F, h)``: the collocation equations (zero when satisfied), with ``X`` the
   ``(n_x, n_xcols)`` state columns and ``F`` the ``(n_x, n_uzcols)`` dynamics values.
-* ``interpolate(X, U, Z, F, tau)``: the interval's own interpolating polynomials.
+* ``interpolate(X, U, Z, F, tau, h)``: the interval's own interpolating polynomials
+  (``F`` in physical units per second, ``h`` the interval length in s).
 """
 
 from __future__ import annotations
@@ -52,7 +53,8 @@ class Transcription(Protocol):
     def defects(self, X: Any, F: Any, h: Any) -> Any: ...
 
     def interpolate(self, X: np.ndarray, U: np.ndarray, Z: np.ndarray, F: np.ndarray,
-                    tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+                    tau: np.ndarray, h: float = 1.0
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 
 
 @dataclass(frozen=True)

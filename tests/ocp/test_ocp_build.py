@@ -146,3 +146,27 @@ def test_state_bound_violation_is_reported_by_name():
     assert v.value > 0 and v.phase == "arc"
     assert v.constraint.startswith("defect.") or v.constraint.startswith("bound.")
     assert L_BD > 0
+
+
+def _brachistochrone_with(dynamics) -> ProblemSpec:
+    ph = brachistochrone(10).phases[0]
+    fields = {k: getattr(ph, k) for k in ph.__dataclass_fields__}
+    fields["dynamics"] = dynamics
+    return ProblemSpec((PhaseSpec(**fields),))
+
+
+def test_casadi_function_dynamics_sx_and_mx():
+    ref = solve(brachistochrone(10), HermiteSimpson())
+    for sym in (ca.SX, ca.MX):
+        s, u, z, p = sym.sym("s", 3), sym.sym("u", 1), sym.sym("z", 0), sym.sym("p", 0)
+        f = ca.Function("f", [s, u, z, p], [ca.vertcat(s[2] * ca.sin(u), -s[2] * ca.cos(u),
+                                                        9.80665 * ca.cos(u))])
+        r = solve(_brachistochrone_with(f), HermiteSimpson())
+        assert r.success and r.objective == pytest.approx(ref.objective, abs=1e-10)
+
+
+def test_unknown_casadi_option_is_a_config_error():
+    from catjump_opt.errors import ConfigError
+    with pytest.raises(ConfigError) as info:
+        solve(bryson_denham(5), HermiteSimpson(), options={"casadi.no_such_option": 1})
+    assert info.value.path == "options"

@@ -41,9 +41,7 @@ def test_sample_linear_data_is_exact_and_boundary_side():
 
 def test_dict_round_trip_through_json():
     tr = _traj()
-    d = tr.to_dict()
-    text = json.dumps({"segments": [{k: (v.tolist() if isinstance(v, np.ndarray) else v)
-                                     for k, v in s.items()} for s in d["segments"]]})
+    text = json.dumps(tr.to_dict(lists=True))
     back = Trajectory.from_dict(json.loads(text))
     for a, b in zip(tr.segments, back.segments, strict=True):
         assert a.name == b.name and a.x_names == b.x_names and a.params == b.params
