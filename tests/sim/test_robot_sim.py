@@ -1,0 +1,249 @@
+"""The robot's hybrid simulation against independent references.
+
+References: conservation laws, the ballistic fall of a rigid posture (closed form), a root
+found with scipy ``brentq`` on a dense DOP853 re-integration of the model's flight dynamics,
+Carnot's theorem for perfectly inelastic impacts, the momentum balance of an impulse, a
+least-squares statics solve, and the exact mass-scaling symmetry of the equations of motion.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+from catjump_opt.errors import ConfigError
+from catjump_opt.model.contact import ContactMode
+from catjump_opt.model.coordinates import build_view
+from catjump_opt.params import ChainParams, RobotParams
+from catjump_opt.sim import ControlSchedule, IntegratorOptions, RunOptions, Simulator
+from catjump_opt.sim.robot import all_contact_modes, build_robot_hybrid
+
+UNDAMPED = RobotParams(fore=ChainParams(V=(0, 0, 0, 0)), rear=ChainParams(V=(0, 0, 0, 0)))
+TIGHT = IntegratorOptions(method="cvodes", abstol=1e-12, reltol=1e-12)
+CROUCH = np.array([0.3, 0.0, np.pi + 0.05, -1.2, 1.6, -1.0, 1.2, -1.6, 1.0])
+
+
+@pytest.fixture(scope="module")
+def hy():
+    return build_robot_hybrid(UNDAMPED)
+
+
+@pytest.fixture(scope="module")
+def view():
+    return build_view("minimal", UNDAMPED)
+
+
+def _state(view, qm, dqm):
+    q, dq = view.state_to_redundant(qm, dqm)
+    return np.concatenate([np.array(q).ravel(), np.array(dq).ravel()])
+
+
+def _energy(hy, x):
+    return hy.energy(x)
+
+
+def test_sixteen_modes_and_bad_labels(hy):
+    assert len(hy.system.modes) == 16 == len(all_contact_modes())
+    assert hy.contact_mode("F:roof+R:wall") == ContactMode(F="roof", R="wall")
+    with pytest.raises(ConfigError, match="unknown contact mode"):
+        hy.contact_mode("R:ceiling")
+    with pytest.raises(ConfigError, match="x0"):
+        hy.consistent_state(np.zeros(10), "flight")
+
+
+def test_passive_flight_conserves_energy_and_angular_momentum(hy, view):
+    qm = np.array([0.5, 1.3, 2.8, 0.6, -1.0, 0.4, 0.8, -1.2, 0.5])
+    dqm = np.array([0.8, 2.0, 3.0, 4.0, -3.0, 2.0, -5.0, 3.0, 1.0])
+    x0 = _state(view, qm, dqm)
+    res = Simulator(hy.system, TIGHT).run(x0, "flight", (0.0, 0.5),
+                                          schedule=ControlSchedule.continuous(0.01))
+    assert res.events == () and set(res.mode) == {"flight"}
+    E = np.array([_energy(hy, x) for x in res.x])
+    L = np.array([float(hy.model.angular_momentum(x[:12], x[12:])) for x in res.x])
+    T0 = hy.kinetic_energy(x0)
+    assert np.max(np.abs(E - E[0])) <= 1e-8 * T0
+    assert np.max(np.abs(L - L[0])) <= 1e-8 * abs(L[0])
+    assert max(max(hy.drift(x, "flight")) for x in res.x) < 1e-8
+
+
+@pytest.mark.parametrize("method", ["cvodes", "rk4"])
+def test_rigid_posture_touches_down_at_ballistic_time(hy, view, method):
+    # zero joint rates in uniform gravity: the posture stays rigid and falls like a point
+    x0 = _state(view, CROUCH, np.zeros(9))
+    lowest = min(x0[1], x0[7])
+    shift = 0.12 - lowest
+    x0[[1, 7]] += shift
+    vy = -0.4
+    x0[[13, 19]] = vy  # translate both toes (hence the whole body) downward
+    x0[[12, 18]] = 0.25
+    h0 = min(x0[1], x0[7])
+    g = UNDAMPED.g
+    t_exp = (vy + math.sqrt(vy**2 + 2 * g * h0)) / g
+    opts = TIGHT if method == "cvodes" else IntegratorOptions(method="rk4")
+    res = Simulator(hy.system, opts).run(x0, "flight", (0.0, t_exp + 0.002),
+                                         schedule=ControlSchedule.zoh(1000))
+    td = res.events_of("touchdown")
+    assert td, "no touchdown found"
+    chain = "F" if x0[1] < x0[7] else "R"
+    assert td[0].name == f"touchdown:{chain}:floor"
+    assert abs(td[0].t - t_exp) < 1e-6
+    assert td[0].mode_before == "flight" and td[0].mode_after in (f"{chain}:floor", "flight")
+
+
+def _flight_rhs(model):
+    fd = model.forward_dynamics(ContactMode())
+    z = np.zeros(6)
+
+    def rhs(t, x):
+        return np.concatenate([x[12:], np.array(fd(x[:12], x[12:], z)[0]).ravel()])
+
+    return rhs
+
+
+def test_spinning_drop_touchdown_matches_brentq_on_dense_reintegration(hy, view):
+    dqm = np.array([0.3, -0.2, 2.0, 1.5, -2.0, 1.0, -1.0, 2.0, -1.5])
+    x0 = _state(view, CROUCH, dqm)
+    x0[[1, 7]] += 0.15 - min(x0[1], x0[7])
+    res = Simulator(hy.system, TIGHT).run(x0, "flight", (0.0, 0.4),
+                                          schedule=ControlSchedule.continuous(0.005))
+    first = res.events[0]
+    assert first.kind == "touchdown"
+    chain = first.name.split(":")[1]
+    iy = 1 if chain == "F" else 7
+    ref = solve_ivp(_flight_rhs(hy.model), (0.0, first.t + 0.01), x0, method="DOP853",
+                    rtol=1e-12, atol=1e-12, dense_output=True)
+    ts = np.linspace(0.0, first.t + 0.01, 2001)
+    y = ref.sol(ts)[iy]
+    k = int(np.flatnonzero(y <= 0.0)[0])
+    t_ref = brentq(lambda t: ref.sol(t)[iy], ts[k - 1], ts[k], xtol=1e-14)
+    other = 7 if iy == 1 else 1
+    assert np.all(ref.sol(np.linspace(0, t_ref, 500))[other] > 0)  # the other toe is above
+    assert abs(first.t - t_ref) < 1e-6
+
+
+def test_impacts_lose_exactly_the_carnot_energy(hy, view):
+    dqm = np.array([0.3, -0.2, 2.0, 1.5, -2.0, 1.0, -1.0, 2.0, -1.5])
+    x0 = _state(view, CROUCH, dqm)
+    x0[[1, 7]] += 0.15 - min(x0[1], x0[7])
+    res = Simulator(hy.system, TIGHT).run(x0, "flight", (0.0, 0.3),
+                                          schedule=ControlSchedule.continuous(0.005))
+    impacts = res.events_of("touchdown")
+    assert len(impacts) >= 1
+    loss = 0.0
+    for ev in impacts:
+        q = ev.x_minus[:12]
+        M = np.array(hy.model.M(q))
+        jump = ev.x_minus[12:] - ev.x_plus[12:]
+        carnot = 0.5 * jump @ M @ jump  # kinetic energy of the velocity jump
+        dT = hy.kinetic_energy(ev.x_minus) - hy.kinetic_energy(ev.x_plus)
+        assert dT == pytest.approx(carnot, rel=1e-9, abs=1e-12)
+        assert carnot > 0
+        np.testing.assert_allclose(ev.x_minus[:12], ev.x_plus[:12], atol=1e-9)  # no jump in q
+        # linear momentum jumps by the world impulses on the toes
+        p_m = np.array(hy.model.linear_momentum(q, ev.x_minus[12:])).ravel()
+        p_p = np.array(hy.model.linear_momentum(q, ev.x_plus[12:])).ravel()
+        np.testing.assert_allclose(p_p - p_m, ev.impulse[0:2] + ev.impulse[2:4], atol=1e-10)
+        loss += carnot
+    # no damping, no torque: everything else conserves energy (lift-offs included)
+    E0, E1 = _energy(hy, res.x[0]), _energy(hy, res.x[-1])
+    assert abs((E0 - loss) - E1) <= 1e-8 * hy.kinetic_energy(x0)
+
+
+def _static_torques(model, q, mode):
+    """Least-norm statics: G = B tau - J^T lam (an independent linear solve)."""
+    J = np.vstack([np.array(model.Jb(q)), model.contact_jacobian(mode)])
+    A = np.hstack([model.B, -J.T])
+    return np.linalg.lstsq(A, np.array(model.G(q)).ravel(), rcond=None)[0][:6]
+
+
+def _standing(hy, view):
+    qm = CROUCH.copy()
+    qm[2] = np.pi
+    x = _state(view, qm, np.zeros(9))
+    qm[1] -= x[7]
+    x = _state(view, qm, np.zeros(9))
+    x[1] = 0.0  # (round-off)
+    mode = "F:floor+R:floor"
+    return hy.consistent_state(x, mode), mode
+
+
+def test_standing_at_rest_stays_at_rest_without_drift(hy, view):
+    x0, mode = _standing(hy, view)
+    tau = _static_torques(hy.model, x0[:12], hy.contact_mode(mode))
+    ddq = np.array(hy.model.forward_dynamics(hy.contact_mode(mode))(x0[:12], x0[12:], tau)[0])
+    assert np.abs(ddq).max() < 1e-9  # the statics solve is an equilibrium of the simulator
+    # constant torques leave the 5-dof stance linkage (marginally) unstable, so round-off grows;
+    # a PD about the posture on top of the static torques holds it
+    idx = [3, 4, 5, 9, 10, 11]
+
+    def hold(t, x, m):
+        return tau + 5.0 * (x0[idx] - x[idx]) - 0.2 * x[[i + 12 for i in idx]]
+
+    res = Simulator(hy.system, IntegratorOptions(method="rk4")).run(
+        x0, mode, (0.0, 1.0), controller=hold, schedule=ControlSchedule.zoh(1000))
+    assert res.events == () and set(res.mode) == {mode}
+    assert np.max(np.abs(res.x - x0)) < 1e-9
+    assert max(max(hy.drift(x, mode)) for x in res.x) < 1e-8
+    f = hy.normal_forces(x0, tau, mode)
+    assert f["F"] + f["R"] == pytest.approx(UNDAMPED.mass * UNDAMPED.g, rel=1e-10)
+
+
+def test_liftoff_fires_when_the_normal_force_reaches_zero(hy, view):
+    x0, mode = _standing(hy, view)
+    tau = np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0])  # unbalanced: the robot tips, a toe unloads
+    res = Simulator(hy.system, IntegratorOptions(method="rk4")).run(
+        x0, mode, (0.0, 0.12), controller=lambda t, x, m: tau,
+        schedule=ControlSchedule.zoh(1000))
+    lifts = res.events_of("liftoff")
+    assert lifts and lifts[0].name == "liftoff:F:floor" and lifts[0].mode_after == "R:floor"
+    for ev in lifts:
+        chain = ev.name.split(":")[1]
+        f_at = hy.normal_forces(ev.x_minus, tau, ev.mode_before)[chain]
+        assert abs(f_at) < 1e-6  # zero crossing located (force rate ~ 1e2..1e3 N/s)
+        i = int(np.flatnonzero(res.t == ev.t)[0])
+        f_before = hy.normal_forces(res.x[i - 1], tau, ev.mode_before)[chain]
+        assert f_before > 0
+    # the free toe leaves upward, the constraint drift stays at round-off in every mode
+    assert max(max(hy.drift(x, m)) for x, m in zip(res.x, res.mode, strict=True)) < 1e-8
+
+
+def test_mass_mismatch_plant_is_simulated(view):
+    # M, C, G are linear in the masses: a plant with masses x s driven by s tau moves exactly
+    # like the nominal plant driven by tau; driven by tau itself it does not.
+    s = 1.3
+    nominal = build_robot_hybrid(UNDAMPED)
+    heavy = build_robot_hybrid(UNDAMPED.scaled(mass_scale=s))
+    x0 = _state(view, CROUCH, np.zeros(9))
+    x0[[1, 7]] += 0.05 - min(x0[1], x0[7])
+    ref = x0[[3, 4, 5, 9, 10, 11]] + 0.3
+
+    def pd(t, x, m):  # designed on the nominal plant
+        return 2.0 * (ref - x[[3, 4, 5, 9, 10, 11]]) - 0.05 * x[[15, 16, 17, 21, 22, 23]]
+
+    opts = IntegratorOptions(method="rk4")
+    sched = ControlSchedule.zoh(1000)
+    r_nom = Simulator(nominal.system, opts).run(x0, "flight", (0.0, 0.2), pd, sched)
+    r_heavy_scaled = Simulator(heavy.system, opts).run(
+        x0, "flight", (0.0, 0.2), lambda t, x, m: s * pd(t, x, m), sched)
+    r_heavy = Simulator(heavy.system, opts).run(x0, "flight", (0.0, 0.2), pd, sched)
+    assert len(r_nom.events) >= 1
+    assert [e.name for e in r_nom.events] == [e.name for e in r_heavy_scaled.events]
+    np.testing.assert_allclose([e.t for e in r_nom.events],
+                               [e.t for e in r_heavy_scaled.events], atol=1e-9)
+    np.testing.assert_allclose(r_nom.x_final, r_heavy_scaled.x_final, atol=1e-7)
+    assert np.max(np.abs(r_nom.x_final - r_heavy.x_final)) > 1e-3
+
+
+def test_robot_nan_torque_raises_with_mode(hy, view):
+    from catjump_opt.errors import SimulationError
+
+    x0 = _state(view, CROUCH, np.zeros(9))
+    x0[[1, 7]] += 0.2
+    with pytest.raises(SimulationError, match="'flight'"):
+        Simulator(hy.system, IntegratorOptions(method="rk4")).run(
+            x0, "flight", (0.0, 0.05), lambda t, x, m: np.full(6, np.inf if t > 0.01 else 0.0),
+            ControlSchedule.zoh(1000), options=RunOptions())
