@@ -587,9 +587,10 @@ def select_initial_posture(
             f"(joint_limits, body_height={bh}, com_margin={com_margin}) may be incompatible"
         )
     qb = best[1].copy()
-    # th_R1 is unbounded in the NLP: remove whole turns (from both toes' absolute angles, which
-    # keeps the body constraint th_F1+..+th_F4 - (th_R1+..+th_R4) + pi = 0 exact)
-    turns = 2 * math.pi * round(qb[8] / (2 * math.pi))
+    # th_R1 is unbounded in the NLP: remove whole turns so that the body angle
+    # th_b = th_R1+..+th_R4 lies in [0, 2 pi) (level body facing the wall: pi), from both toes'
+    # absolute angles, which keeps the body constraint exact
+    turns = 2 * math.pi * math.floor(float(np.sum(qb[8:12])) / (2 * math.pi))
     qb[8] -= turns
     qb[2] -= turns
     res = manipulability(model, qb, d, t, mode, acc_map=acc_map)

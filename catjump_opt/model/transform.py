@@ -45,8 +45,9 @@ from catjump_opt.errors import ConfigError, SingularityError
 from catjump_opt.params import ChainParams
 
 #: Default singularity threshold on the dimensionless margin (smallest singular value of
-#: ``diag(1, 1/L, 1, 1/L^2) J_xs``).  With Table 2 legs it is reached within about
-#: 1.5e-2 rad of the stretched leg and 1.3e-2 rad of the fully folded leg (see docs/transform.md).
+#: ``diag(1, 1/L, 1, 1/L^2) J_xs``).  With Table 2 legs, on the ``eps = 0`` branch, it is
+#: reached at ``th2 = 6.5e-3`` rad from the stretched leg and ``2.3e-3`` rad from the fully
+#: folded one; the margin peaks at 0.091 (``th2 = 0.61`` rad).  See docs/transform.md.
 SINGULARITY_THRESHOLD = 1e-3
 
 #: Where each chain's leg angles ``[th1, th2, th3, th4]`` sit in the robot's 12 coordinates.

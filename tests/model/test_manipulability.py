@@ -245,6 +245,7 @@ def test_selected_posture_satisfies_every_constraint(selected) -> None:
     pts = numpy_points(q)
     assert np.allclose(qm[:2], pts["R4"], atol=1e-10)
     assert qm[2] == pytest.approx(q[8:12].sum(), abs=1e-12)
+    assert 0.0 <= qm[2] < 2 * math.pi  # body angle normalised (level, facing the wall: pi)
     assert np.allclose(qm[3:], q[[3, 4, 5, 9, 10, 11]], atol=1e-12)
     # the reported measure is the measure at the returned posture
     again = manipulability(MODEL, q, DIRECTION, TAU_MAX)
