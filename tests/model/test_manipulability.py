@@ -122,6 +122,22 @@ def test_flight_mode_torques_cannot_move_the_com() -> None:
     assert res.value == pytest.approx(0.0, abs=1e-16)
 
 
+def test_double_stance_map_obeys_newtons_law() -> None:
+    """Other modes: in double stance a = (f_F + f_R) / m - g e_y for any torque."""
+    gen = np.random.default_rng(5)
+    q = None
+    while q is None:
+        q = random_crouched_posture(gen)
+    A, b = (np.array(x) for x in com_acceleration_map(MODEL, DOUBLE_STANCE)(q))
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        tau = rng.normal(size=6)
+        _, _, lam_v = MODEL.forward_dynamics(DOUBLE_STANCE)(q, np.zeros(12), tau)
+        lam_v = np.array(lam_v).ravel()
+        acc = -(lam_v[0:2] + lam_v[2:4]) / PARAMS.mass - np.array([0.0, PARAMS.g])
+        assert np.allclose(A @ tau + b.ravel(), acc, atol=1e-9)
+
+
 def test_bad_arguments_are_named() -> None:
     with pytest.raises(ConfigError, match="direction"):
         manipulability(MODEL, Q0, [0.0, 0.0], TAU_MAX)
