@@ -5,7 +5,14 @@ transcription (:class:`HermiteSimpson` or :class:`Radau`), and call :func:`solve
 """
 
 from catjump_opt.ocp.build import NLP, PhaseValues, RowInfo, VarInfo, build
-from catjump_opt.ocp.guess import Guess, PhaseGuess, WarmStart, from_result, linear
+from catjump_opt.ocp.guess import (
+    Guess,
+    PhaseGuess,
+    WarmStart,
+    from_result,
+    from_trajectory,
+    linear,
+)
 from catjump_opt.ocp.solve import SolveResult, Violation, print_progress, solve
 from catjump_opt.ocp.spec import (
     BoundaryConstraint,
@@ -20,6 +27,6 @@ from catjump_opt.ocp.transcription import HermiteSimpson, Radau
 __all__ = [
     "NLP", "BoundaryConstraint", "Guess", "HermiteSimpson", "LinkSpec", "PathConstraint",
     "PhaseGuess", "PhaseSpec", "PhaseValues", "ProblemSpec", "Radau", "RowInfo", "SolveResult",
-    "VarInfo", "Violation", "WarmStart", "build", "continuity", "from_result", "linear",
-    "print_progress", "solve",
+    "VarInfo", "Violation", "WarmStart", "build", "continuity", "from_result", "from_trajectory",
+    "linear", "print_progress", "solve",
 ]

@@ -30,6 +30,7 @@ import numpy as np
 from catjump_opt.errors import ConfigError
 from catjump_opt.ocp.build import NLP, PhaseLayout, PhaseValues
 from catjump_opt.ocp.spec import PhaseSpec
+from catjump_opt.trajectory import Trajectory
 
 ValueGuess = Callable[[float], Any] | np.ndarray | tuple | None
 
@@ -41,7 +42,7 @@ class PhaseGuess:
     Attributes
     ----------
     x, u, z : callable, array, (s_grid, values) or None
-    p : array of shape (n_p,) or None
+    p : array of shape (n_p,), mapping of parameter name -> value, or None
     T : float or None
         Duration in s.
     """
@@ -171,7 +172,13 @@ def phase_values(ph: PhaseSpec, lay: PhaseLayout, g: PhaseGuess | None) -> Phase
     U = np.clip(U, *[b[:, None] for b in ph.bounds("u")])
     Z = np.clip(Z, *[b[:, None] for b in ph.bounds("z")])
     lo_p, hi_p = ph.bounds("p")
-    p = _default_value(lo_p, hi_p) if g.p is None else np.asarray(g.p, dtype=float).ravel()
+    p = _default_value(lo_p, hi_p)
+    if isinstance(g.p, Mapping):
+        for k, v in g.p.items():
+            if k in ph.p_names:
+                p[ph.p_names.index(k)] = float(v)
+    elif g.p is not None:
+        p = np.asarray(g.p, dtype=float).ravel()
     if p.size != ph.n_p:
         raise ConfigError(f"guess.{ph.name}.p", f"expected {ph.n_p} values, got {p.size}")
     p = np.clip(p, lo_p, hi_p)
@@ -197,6 +204,8 @@ def initial_point(nlp: NLP, guess: Guess | None
         Multipliers to pass to Ipopt (None unless the warm start's mesh matches).
     """
     guess = guess or Guess()
+    if isinstance(guess, Mapping) and all(isinstance(v, PhaseGuess) for v in guess.values()):
+        guess = Guess(phases=dict(guess))
     if not isinstance(guess, Guess):
         raise ConfigError("guess", f"expected a Guess, got {type(guess).__name__}")
     if guess.warm is not None and guess.warm.signature == nlp.mesh_signature():
@@ -221,6 +230,25 @@ def initial_point(nlp: NLP, guess: Guess | None
         if k not in nlp.link_slices:
             raise ConfigError(f"guess.links.{k}", f"no link named {k!r}")
     return nlp.pack(vals, links), None, None
+
+
+def from_trajectory(traj: Trajectory, links: Mapping[str, Any] | None = None) -> Guess:
+    """Guess from any :class:`~catjump_opt.trajectory.Trajectory` (e.g. a simulation).
+
+    Each segment seeds the phase of the same name: its rows are interpolated linearly in
+    normalised phase time, its duration and ``params`` (by parameter name, where the phase
+    has them) are used.  Phases without a segment keep their defaults.
+    """
+    phases = {}
+    for seg in traj.segments:
+        T = seg.tf - seg.t0
+        s = (seg.t - seg.t0) / T if T > 0 else np.zeros_like(seg.t)
+        s, idx = np.unique(s, return_index=True)
+        phases[seg.name] = PhaseGuess(
+            x=(s, seg.x[idx]), u=(s, seg.u[idx]) if seg.u.shape[1] else None,
+            z=(s, seg.z[idx]) if seg.z.shape[1] else None,
+            p=dict(seg.params) if seg.params else None, T=T if T > 0 else None)
+    return Guess(phases=phases, links=dict(links or {}))
 
 
 def from_result(result: Any, n_per_interval: int = 8) -> Guess:

@@ -151,6 +151,22 @@ class SolveResult:
     phases: dict[str, PhaseSolution] = field(repr=False)
     p_names: dict[str, tuple[str, ...]] = field(repr=False)
 
+    def summary(self) -> dict[str, Any]:
+        """Plain scalars, strings and dicts (JSON-ready) describing the outcome."""
+        v = self.max_violation
+        return {
+            "status": self.status, "success": self.success, "iterations": self.iterations,
+            "objective": self.objective, "solve_time_s": self.solve_time_s,
+            "build_time_s": self.build_time_s, "eval_time_s": self.eval_time_s,
+            "ipopt_time_s": self.ipopt_time_s, "callback_time_s": self.callback_time_s,
+            "max_violation": {"value": v.value, "phase": v.phase, "node": v.node,
+                              "constraint": v.constraint, "component": v.component},
+            "durations": dict(self.durations), "params": {k: dict(p) for k, p in
+                                                          self.params.items()},
+            "w": {k: w.tolist() for k, w in self.w.items()},
+            "transcription": repr(self.transcription),
+        }
+
     def dense(self, n_per_interval: int = 10) -> Trajectory:
         """Trajectory densified with the transcription's own interpolating polynomials.
 
@@ -266,7 +282,7 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     problem : ProblemSpec
     transcription : HermiteSimpson or Radau, optional
         Default ``HermiteSimpson()``.
-    guess : Guess, optional
+    guess : Guess or mapping of phase name -> PhaseGuess, optional
         See :mod:`catjump_opt.ocp.guess`; ``guess.from_result(previous)`` warm-starts.
     options : mapping, optional
         Ipopt options passed through (``{"max_iter": 200, "tol": 1e-9}``; an ``ipopt.``

@@ -170,3 +170,15 @@ def test_unknown_casadi_option_is_a_config_error():
     with pytest.raises(ConfigError) as info:
         solve(bryson_denham(5), HermiteSimpson(), options={"casadi.no_such_option": 1})
     assert info.value.path == "options"
+
+
+def test_summary_is_json_ready():
+    import json
+
+    from ocp_problems import jump_problem
+
+    r = solve(jump_problem(1.0), HermiteSimpson())
+    s = json.loads(json.dumps(r.summary()))
+    assert s["success"] and s["w"]["kick"] == [pytest.approx(1.5, abs=1e-6)]
+    assert set(s["durations"]) == {"rest", "go"}
+    assert s["max_violation"]["value"] < 1e-6

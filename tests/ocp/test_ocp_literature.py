@@ -95,3 +95,20 @@ def test_link_variable_velocity_jump(target, w_max, w_star):
     right = r.trajectory.sample([1.0])
     assert left.phase == ("rest",) and right.phase == ("go",)
     assert right.x[0, 1] - left.x[0, 1] == pytest.approx(w_star, abs=1e-6)
+
+
+@pytest.mark.parametrize("tr", TRANSCRIPTIONS, ids=lambda t: t.name)
+def test_brachistochrone_controls_resimulated_with_another_integrator(tr):
+    """Feed the densified control to scipy's RK45: the final point is reproduced."""
+    from scipy.integrate import solve_ivp
+
+    r = solve(brachistochrone(30), tr, options={"tol": 1e-10})
+    d = r.dense(8).segment("slide")
+
+    def rhs(t, s):
+        th = np.interp(t, d.t, d.u[:, 0])
+        return [s[2] * np.sin(th), -s[2] * np.cos(th), G0 * np.cos(th)]
+
+    sim = solve_ivp(rhs, (0.0, d.tf), [0.0, 10.0, 0.0], rtol=1e-10, atol=1e-10, max_step=0.01)
+    np.testing.assert_allclose(sim.y[:2, -1], [10.0, 5.0], atol=2e-3)
+    np.testing.assert_allclose(sim.y[2, -1], d.x[-1, 2], atol=2e-3)

@@ -35,3 +35,24 @@ def test_regrid_onto_finer_mesh_and_other_transcription():
     assert regrid.success, regrid.status
     assert regrid.objective == pytest.approx(cold.objective, abs=1e-8)
     assert regrid.iterations < cold.iterations
+
+
+def test_guess_from_a_simulated_trajectory():
+    """Seed the brachistochrone with a forward simulation (scipy) of a constant angle."""
+    import numpy as np
+    from scipy.integrate import solve_ivp
+
+    from catjump_opt.ocp import from_trajectory
+    from catjump_opt.trajectory import Segment, Trajectory
+
+    th = np.deg2rad(60.0)
+    g = 9.80665
+    sol = solve_ivp(lambda t, s: [s[2] * np.sin(th), -s[2] * np.cos(th), g * np.cos(th)],
+                    (0, 1.8), [0, 10, 0], t_eval=np.linspace(0, 1.8, 50))
+    seg = Segment("slide", t=sol.t, x=sol.y.T, u=np.full((50, 1), th), z=np.zeros((50, 0)),
+                  knot=np.ones(50, bool), x_names=("x", "y", "v"), u_names=("theta",))
+    cold = solve(brachistochrone(30), HermiteSimpson())
+    seeded = solve(brachistochrone(30), HermiteSimpson(),
+                   guess=from_trajectory(Trajectory((seg,))))
+    assert seeded.success and seeded.objective == pytest.approx(cold.objective, abs=1e-8)
+    assert seeded.iterations < cold.iterations
