@@ -39,12 +39,13 @@ def test_bryson_denham_one_phase(tr):
 
 @pytest.mark.parametrize("tr", TRANSCRIPTIONS, ids=lambda t: t.name)
 def test_bryson_denham_three_phases(tr):
-    r = solve(bryson_denham_3(12), tr)
+    # the objective is flat (quadratic) in the durations: a tight tolerance pins them down
+    r = solve(bryson_denham_3(12), tr, options={"tol": 1e-11})
     assert r.success, r.status
-    assert abs(r.objective - J_BD) / J_BD < 1e-3
+    assert abs(r.objective - J_BD) / J_BD < 1e-6
     d = r.durations
     np.testing.assert_allclose([d["rise"], d["on"], d["fall"]], [3 * L_BD, 1 - 6 * L_BD,
-                                                                3 * L_BD], atol=2e-3)
+                                                                3 * L_BD], atol=2e-5)
     assert sum(d.values()) == pytest.approx(1.0, abs=1e-8)
     traj = r.trajectory
     assert traj.names == ("rise", "on", "fall")
@@ -110,5 +111,5 @@ def test_brachistochrone_controls_resimulated_with_another_integrator(tr):
         return [s[2] * np.sin(th), -s[2] * np.cos(th), G0 * np.cos(th)]
 
     sim = solve_ivp(rhs, (0.0, d.tf), [0.0, 10.0, 0.0], rtol=1e-10, atol=1e-10, max_step=0.01)
-    np.testing.assert_allclose(sim.y[:2, -1], [10.0, 5.0], atol=2e-3)
-    np.testing.assert_allclose(sim.y[2, -1], d.x[-1, 2], atol=2e-3)
+    np.testing.assert_allclose(sim.y[:2, -1], [10.0, 5.0], atol=1e-4)
+    np.testing.assert_allclose(sim.y[2, -1], d.x[-1, 2], atol=1e-4)
