@@ -103,3 +103,14 @@ def test_no_plots_flag(tmp_path):
     out = tmp_path / "np"
     assert main(["paper", "air", "--out", str(out), "--no-plots"]) == 0
     assert not list(out.glob("*.png"))
+
+
+def test_core_modules_do_not_import_matplotlib():
+    import subprocess
+    import sys
+
+    code = ("import sys, catjump_opt.paper.stance, catjump_opt.paper.air, catjump_opt.paper.ilc, "
+            "catjump_opt.plots.paper, catjump_opt.commands.paper; "
+            "print('matplotlib' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
