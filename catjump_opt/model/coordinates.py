@@ -30,7 +30,7 @@ import numpy as np
 
 from catjump_opt.model.chain import chain_kinematics
 from catjump_opt.model.contact import ContactMode
-from catjump_opt.model.lagrange import lagrangian_terms
+from catjump_opt.model.lagrange import lagrangian_terms, virtual_work_residual
 from catjump_opt.model.robot import (
     CHAIN_OFFSET,
     actuation_matrix,
@@ -122,6 +122,9 @@ class CoordinateView:
     B : Function ``(q_v, p) -> (n x 6)`` generalised force of the motor torques.
     points : Function ``(q_v, p) -> (2 x n_points)`` (see ``robot.POINT_NAMES``).
     com : Function ``(q_v, p) -> (2)``; ``com_acc`` : ``(q_v, dq_v, ddq_v, p) -> (2)``.
+    inertial : Function ``(q_v, dq_v, ddq_v, p) -> M ddq + C dq + G (n)``, computed in
+        d'Alembert form without forming ``M`` (several times cheaper; equal to the Lagrangian
+        terms to rounding, see the tests).
     """
 
     name: str
@@ -139,6 +142,7 @@ class CoordinateView:
     points: ca.Function
     com: ca.Function
     com_acc: ca.Function
+    inertial: ca.Function
 
     @property
     def n(self) -> int:
@@ -217,11 +221,11 @@ class CoordinateView:
         Jf, _, _ = self.contact(mode)
         J = Jf(qv, p)
         lam = ca.SX.sym("lam_v", J.shape[0])
-        r = (self.M(qv, p) @ ddqv + self.Cdq(qv, dqv, p) + self.G(qv, p)
+        r = (self.inertial(qv, dqv, ddqv, p)
              - self.B(qv, p) @ tau - self.friction(mode)(qv, dqv, p) + J.T @ lam)
         return ca.Function(
             f"residual_{self.name}_{mode.ident}", [qv, dqv, ddqv, tau, lam, p], [r],
-            ["qv", "dqv", "ddqv", "tau", "lam_v", "p"], ["residual"],
+            ["qv", "dqv", "ddqv", "tau", "lam_v", "p"], ["residual"], {"cse": True},
         )
 
     def state_to_redundant(self, qv, dqv, ddqv=None, p=None):
@@ -264,6 +268,7 @@ def build_view(name: str, params: RobotParams | None = None) -> CoordinateView:
         ms += list(c.m)
         Js += list(c.J)
     terms = lagrangian_terms(qv, dqv, coms, phis, ms, Js, params.g)
+    inertial = virtual_work_residual(qv, dqv, ddqv, coms, phis, ms, Js, params.g)
     com = sum(m * r for m, r in zip(ms, coms, strict=True)) / params.mass
     Jc = ca.jacobian(com, qv)
     com_acc = Jc @ ddqv + ca.jtimes(Jc @ dqv, qv, dqv)
@@ -285,6 +290,8 @@ def build_view(name: str, params: RobotParams | None = None) -> CoordinateView:
         points=ca.Function(f"points_{name}", a, [robot_points(q, params)]),
         com=ca.Function(f"com_{name}", a, [com]),
         com_acc=ca.Function(f"com_acc_{name}", [qv, dqv, ddqv, p], [com_acc]),
+        inertial=ca.Function(f"inertial_{name}", [qv, dqv, ddqv, p], [inertial],
+                             {"cse": True}),
     )
 
 

@@ -80,3 +80,32 @@ def lagrangian_terms(
     Cdq = ca.jtimes(Mdq, q, dq) - ca.gradient(T, q)
     G = ca.gradient(V, q)
     return LagrangianTerms(M=M, Cdq=Cdq, G=G, kinetic=T, potential=V)
+
+
+def virtual_work_residual(
+    q: ca.SX,
+    dq: ca.SX,
+    ddq: ca.SX,
+    coms: Sequence[ca.SX],
+    phis: Sequence[ca.SX],
+    masses: Sequence[float],
+    inertias: Sequence[float],
+    g: float,
+) -> ca.SX:
+    """``M(q) ddq + C(q, dq) dq + G(q)`` without forming ``M`` (Kane's / d'Alembert's form).
+
+    ``sum_i Jp_i^T m_i (a_i + g e_y) + Jw_i^T J_i alpha_i``, with each link's centre-of-mass
+    acceleration ``a_i = Jp_i ddq + dJp_i dq`` and angular acceleration ``alpha_i``.  It equals
+    the Lagrangian form exactly (tested) and is several times cheaper to evaluate and to
+    differentiate, which is what the collocation needs.
+    """
+    r = 0
+    for p, phi, m, J in zip(coms, phis, masses, inertias, strict=True):
+        Jp = ca.jacobian(p, q)
+        Jw = ca.jacobian(phi, q)
+        v = Jp @ dq
+        w = Jw @ dq
+        a = Jp @ ddq + ca.jtimes(v, q, dq)
+        alpha = Jw @ ddq + ca.jtimes(w, q, dq)
+        r += Jp.T @ (m * (a + ca.vertcat(0, g))) + Jw.T @ (J * alpha)
+    return r

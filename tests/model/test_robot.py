@@ -246,3 +246,16 @@ def test_impact_map_properties(model, minimal, new_contact):
         p_minus = np.array(model.linear_momentum(q, dq)).ravel()
         p_plus = np.array(model.linear_momentum(q, dqp)).ravel()
         assert np.allclose(p_plus - p_minus, impulse, atol=1e-11)
+
+
+@pytest.mark.parametrize("name", ["minimal", "pinned_F", "pinned_R"])
+def test_dalembert_inertial_terms_equal_lagrangian_terms(name):
+    v = build_view(name)
+    p = np.array([0.1, 0.0])[: v.n_params]
+    for _ in range(10):
+        qv, dqv = random_state(v)
+        ddqv = RNG.normal(size=v.n)
+        lag = (np.array(v.M(qv, p)) @ ddqv + np.array(v.Cdq(qv, dqv, p)).ravel()
+               + np.array(v.G(qv, p)).ravel())
+        dal = np.array(v.inertial(qv, dqv, ddqv, p)).ravel()
+        assert np.abs(dal - lag).max() <= 1e-12 * max(1.0, np.abs(lag).max())

@@ -1,0 +1,346 @@
+"""Problem configs (TOML): loading and validation with key-path error messages.
+
+A config has the tables ``[problem]``, ``[robot]`` (see
+:func:`catjump_opt.params.robot_from_table`), ``[environment]``, ``[limits]``, ``[initial]``,
+``[solver]`` and an array of tables ``[[phases]]``.  Every key, its type, default and unit is
+listed in the README ("Config reference"); :class:`ProblemConfig` holds the defaults.
+
+Errors are :class:`~catjump_opt.errors.ConfigError` whose ``path`` names the offending key, e.g.
+``phases[2].duration.max`` or ``limits.tau_max``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from catjump_opt.errors import ConfigError
+from catjump_opt.params import (
+    SURFACES,
+    Environment,
+    RobotParams,
+    environment_from_table,
+    robot_from_table,
+)
+
+#: Default joint limits [rad] for joints 2-4 of each chain: they keep the knees from inverting
+#: (the zig-zag leg of the model transformation: rear th2 > 0 > th3, the fore leg mirrored) and
+#: keep every joint away from full folding.
+DEFAULT_JOINT_LIMITS = {
+    "F": ((-2.9, 0.1, -3.0), (-0.1, 2.9, 0.5)),
+    "R": ((0.1, -2.9, -0.5), (2.9, -0.1, 3.0)),
+}
+#: A crouch used when no posture is selected: joints ``[th_F2, th_F3, th_F4, th_R2, th_R3,
+#: th_R4]`` [rad] (the fore leg mirrors the rear one), level body.
+DEFAULT_CROUCH = (-1.9, 2.0, -2.4, 1.9, -2.0, 2.4)
+
+OBJECTIVES = ("effort", "time", "weighted")
+TRANSCRIPTIONS = ("hermite-simpson", "radau")
+
+
+@dataclass(frozen=True)
+class PhaseConfig:
+    """One phase of the jump.
+
+    Attributes
+    ----------
+    name : str
+        Unique phase name (used in outputs).
+    contact : str
+        ``'flight'`` or ``'<toe>:<surface>'`` with toe ``F``/``R`` and surface
+        ``floor``/``wall``/``roof``: the toe pinned during the phase.
+    duration : (float, float)
+        Bounds of the phase duration [s].
+    intervals : int
+        Number of collocation intervals.
+    """
+
+    name: str
+    contact: str
+    duration: tuple[float, float]
+    intervals: int
+
+    @property
+    def is_flight(self) -> bool:
+        return self.contact == "flight"
+
+    @property
+    def toe(self) -> str | None:
+        return None if self.is_flight else self.contact.split(":")[0]
+
+    @property
+    def surface(self) -> str | None:
+        return None if self.is_flight else self.contact.split(":")[1]
+
+
+@dataclass(frozen=True)
+class ProblemConfig:
+    """A validated jump problem.
+
+    Attributes
+    ----------
+    name : str
+    robot : RobotParams
+    env : Environment
+    phases : tuple of PhaseConfig
+    tau_max : float
+        Motor torque limit [N·m] for all six motors.
+    joint_limits : dict chain -> ((lo2, lo3, lo4), (hi2, hi3, hi4)) [rad]
+    objective : str
+        ``'effort'`` (integral of squared torques [N²·m²·s]), ``'time'`` (total duration [s]) or
+        ``'weighted'`` (``w_effort * effort + w_time * time``).
+    weights : dict with ``effort`` and ``time``
+    transcription : str
+    degree : int
+        Radau degree (ignored for Hermite-Simpson).
+    initial : dict
+        Initial posture settings (see README).
+    landing_margin : float
+        Minimum distance of the landing toe beyond the roof edge [m].
+    clearance_smoothing : float
+        Smoothing length of the corner clearance [m].
+    ipopt : dict
+        Ipopt options passed through.
+    raw : dict
+        The config as resolved (for ``solution.json``).
+    """
+
+    name: str
+    robot: RobotParams
+    env: Environment
+    phases: tuple[PhaseConfig, ...]
+    tau_max: float = 10.0
+    joint_limits: Mapping[str, tuple[tuple[float, ...], tuple[float, ...]]] = field(
+        default_factory=lambda: dict(DEFAULT_JOINT_LIMITS)
+    )
+    objective: str = "effort"
+    weights: Mapping[str, float] = field(default_factory=lambda: {"effort": 1.0, "time": 0.0})
+    transcription: str = "hermite-simpson"
+    degree: int = 3
+    initial: Mapping[str, Any] = field(default_factory=dict)
+    landing_margin: float = 0.03
+    clearance_smoothing: float = 0.005
+    ipopt: Mapping[str, Any] = field(default_factory=dict)
+    raw: Mapping[str, Any] = field(default_factory=dict)
+
+    def phase(self, name: str) -> PhaseConfig:
+        for p in self.phases:
+            if p.name == name:
+                return p
+        raise KeyError(name)
+
+
+def _number(v: Any, path: str, *, positive: bool = False, nonneg: bool = False) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ConfigError(path, f"expected a finite number, got {v!r}")
+    if positive and v <= 0:
+        raise ConfigError(path, f"must be > 0, got {v}")
+    if nonneg and v < 0:
+        raise ConfigError(path, f"must be >= 0, got {v}")
+    return float(v)
+
+
+def _table(cfg: Mapping[str, Any], key: str, path: str) -> dict:
+    v = cfg.get(key, {})
+    if not isinstance(v, dict):
+        raise ConfigError(path, f"expected a table, got {type(v).__name__}")
+    return v
+
+
+def _keys(table: Mapping[str, Any], allowed: set[str], path: str) -> None:
+    for k in table:
+        if k not in allowed:
+            raise ConfigError(f"{path}.{k}" if path else k,
+                              f"unknown key; allowed: {', '.join(sorted(allowed))}")
+
+
+def _phase(entry: Any, i: int) -> PhaseConfig:
+    path = f"phases[{i}]"
+    if not isinstance(entry, dict):
+        raise ConfigError(path, "expected a table")
+    _keys(entry, {"name", "contact", "duration", "intervals"}, path)
+    name = entry.get("name")
+    if not isinstance(name, str) or not name.isidentifier():
+        raise ConfigError(f"{path}.name", f"expected an identifier-like string, got {name!r}")
+    contact = entry.get("contact")
+    if not isinstance(contact, str):
+        raise ConfigError(f"{path}.contact", f"expected 'flight' or 'TOE:SURFACE', got {contact!r}")
+    if contact != "flight":
+        parts = contact.split(":")
+        if len(parts) != 2 or parts[0] not in ("F", "R"):
+            raise ConfigError(f"{path}.contact",
+                              f"expected 'flight' or 'F:SURFACE'/'R:SURFACE', got {contact!r}")
+        if parts[1] not in SURFACES:
+            raise ConfigError(f"{path}.contact",
+                              f"unknown surface {parts[1]!r}; "
+                              f"known surfaces: {', '.join(SURFACES)}")
+    dur = entry.get("duration")
+    if not isinstance(dur, dict):
+        raise ConfigError(f"{path}.duration", "expected a table {min = .., max = ..} in s")
+    _keys(dur, {"min", "max"}, f"{path}.duration")
+    for k in ("min", "max"):
+        if k not in dur:
+            raise ConfigError(f"{path}.duration.{k}", "missing")
+    lo = _number(dur["min"], f"{path}.duration.min", positive=True)
+    hi = _number(dur["max"], f"{path}.duration.max", positive=True)
+    if lo > hi:
+        raise ConfigError(f"{path}.duration.max", f"max ({hi}) is below min ({lo})")
+    n = entry.get("intervals", 10)
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1 or n > 1000:
+        raise ConfigError(f"{path}.intervals", f"expected an integer in [1, 1000], got {n!r}")
+    return PhaseConfig(name=name, contact=contact, duration=(lo, hi), intervals=n)
+
+
+def check_sequence(phases: tuple[PhaseConfig, ...]) -> None:
+    """Refuse phase sequences the jump builder cannot represent.
+
+    Rules: at least two phases; the first is a stance on the floor (the robot starts at rest
+    on the floor); stance and flight alternate (a stance is left by lift-off, a flight ends by
+    a touchdown impact); the last phase is a stance (the landing).
+    """
+    if len(phases) < 2:
+        raise ConfigError("phases", "need at least two phases (a stance and a flight)")
+    names = [p.name for p in phases]
+    for i, n in enumerate(names):
+        if names.index(n) != i:
+            raise ConfigError(f"phases[{i}].name", f"duplicate phase name {n!r}")
+    if phases[0].is_flight or phases[0].surface != "floor":
+        raise ConfigError("phases[0].contact", "the first phase must be a stance on the floor")
+    if phases[-1].is_flight:
+        raise ConfigError(f"phases[{len(phases) - 1}].contact",
+                          "the last phase must be a stance (the landing)")
+    for i in range(1, len(phases)):
+        if phases[i].is_flight == phases[i - 1].is_flight:
+            kind = "flight" if phases[i].is_flight else "stance"
+            raise ConfigError(f"phases[{i}].contact",
+                              f"impossible sequence: a {kind} cannot follow a {kind}; stance "
+                              "and flight phases must alternate")
+
+
+def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig:
+    """Validate a config mapping (as read from TOML) into a :class:`ProblemConfig`."""
+    if not isinstance(cfg, Mapping):
+        raise ConfigError("", "config must be a table")
+    _keys(cfg, {"problem", "robot", "environment", "limits", "initial", "solver", "phases"}, "")
+    prob = _table(cfg, "problem", "problem")
+    _keys(prob, {"name", "objective", "weights", "transcription", "degree", "landing_margin",
+                 "clearance_smoothing", "description"}, "problem")
+    robot = robot_from_table(_table(cfg, "robot", "robot"))
+    env: Environment = environment_from_table(_table(cfg, "environment", "environment"))
+
+    lim = _table(cfg, "limits", "limits")
+    _keys(lim, {"tau_max", "joint_min", "joint_max"}, "limits")
+    tau_max = _number(lim.get("tau_max", 10.0), "limits.tau_max", positive=True)
+    jl = {c: (tuple(DEFAULT_JOINT_LIMITS[c][0]), tuple(DEFAULT_JOINT_LIMITS[c][1]))
+          for c in ("F", "R")}
+    for key, side in (("joint_min", 0), ("joint_max", 1)):
+        if key in lim:
+            t = lim[key]
+            if not isinstance(t, dict):
+                raise ConfigError(f"limits.{key}", "expected a table {F = [..3], R = [..3]}")
+            _keys(t, {"F", "R"}, f"limits.{key}")
+            for c, v in t.items():
+                if not isinstance(v, list) or len(v) != 3:
+                    raise ConfigError(f"limits.{key}.{c}", "expected 3 angles [rad] (joints 2-4)")
+                vals = tuple(_number(x, f"limits.{key}.{c}[{j}]") for j, x in enumerate(v))
+                lo, hi = jl[c]
+                jl[c] = (vals, hi) if side == 0 else (lo, vals)
+    for c in ("F", "R"):
+        for j in range(3):
+            if jl[c][0][j] >= jl[c][1][j]:
+                raise ConfigError(f"limits.joint_max.{c}[{j}]",
+                                  f"max ({jl[c][1][j]}) must exceed min ({jl[c][0][j]})")
+
+    objective = prob.get("objective", "effort")
+    if objective not in OBJECTIVES:
+        raise ConfigError("problem.objective", f"expected one of {OBJECTIVES}, got {objective!r}")
+    weights = {"effort": 1.0, "time": 0.0}
+    w = prob.get("weights", {})
+    if not isinstance(w, dict):
+        raise ConfigError("problem.weights", "expected a table {effort = .., time = ..}")
+    _keys(w, {"effort", "time"}, "problem.weights")
+    for k, v in w.items():
+        weights[k] = _number(v, f"problem.weights.{k}", nonneg=True)
+    tr = prob.get("transcription", "hermite-simpson")
+    if tr not in TRANSCRIPTIONS:
+        raise ConfigError("problem.transcription", f"expected one of {TRANSCRIPTIONS}, got {tr!r}")
+    degree = prob.get("degree", 3)
+    if isinstance(degree, bool) or not isinstance(degree, int) or not 1 <= degree <= 9:
+        raise ConfigError("problem.degree", f"expected an integer in [1, 9], got {degree!r}")
+
+    init = _table(cfg, "initial", "initial")
+    _keys(init, {"posture", "rear_toe_x", "direction", "joints"}, "initial")
+    posture = init.get("posture", "manipulability")
+    if posture not in ("manipulability", "joints"):
+        raise ConfigError("initial.posture",
+                          f"expected 'manipulability' or 'joints', got {posture!r}")
+    rear_toe_x = _number(init.get("rear_toe_x", 0.15), "initial.rear_toe_x")
+    if rear_toe_x <= env.wall_x:
+        raise ConfigError("initial.rear_toe_x", f"must be right of the wall (> {env.wall_x} m)")
+    direction = init.get("direction", [-0.5, 0.866])
+    if not isinstance(direction, list) or len(direction) != 2:
+        raise ConfigError("initial.direction", "expected [dx, dy] (a jump direction)")
+    direction = [_number(x, f"initial.direction[{i}]") for i, x in enumerate(direction)]
+    if math.hypot(*direction) == 0:
+        raise ConfigError("initial.direction", "must not be zero")
+    joints = None
+    if posture == "joints":
+        joints = init.get("joints")
+        if not isinstance(joints, list) or len(joints) != 6:
+            raise ConfigError("initial.joints",
+                              "expected 6 angles [th_F2, th_F3, th_F4, th_R2, th_R3, th_R4] [rad]")
+        joints = [_number(x, f"initial.joints[{i}]") for i, x in enumerate(joints)]
+
+    solver = _table(cfg, "solver", "solver")
+    _keys(solver, {"ipopt"}, "solver")
+    ipopt = solver.get("ipopt", {})
+    if not isinstance(ipopt, dict):
+        raise ConfigError("solver.ipopt", "expected a table of Ipopt options")
+
+    raw_phases = cfg.get("phases")
+    if not isinstance(raw_phases, list) or not raw_phases:
+        raise ConfigError("phases", "expected an array of tables [[phases]]")
+    phases = tuple(_phase(e, i) for i, e in enumerate(raw_phases))
+    check_sequence(phases)
+    for i, p in enumerate(phases):
+        if p.surface == "roof" and p.toe == "R":
+            raise ConfigError(f"phases[{i}].contact", "landing on the roof is with the fore toe F")
+
+    return ProblemConfig(
+        name=str(prob.get("name", name)),
+        robot=robot,
+        env=env,
+        phases=phases,
+        tau_max=tau_max,
+        joint_limits=jl,
+        objective=objective,
+        weights=weights,
+        transcription=tr,
+        degree=degree,
+        initial={"posture": posture, "rear_toe_x": rear_toe_x, "direction": direction,
+                 "joints": joints},
+        landing_margin=_number(prob.get("landing_margin", 0.03), "problem.landing_margin",
+                               nonneg=True),
+        clearance_smoothing=_number(prob.get("clearance_smoothing", 0.005),
+                                    "problem.clearance_smoothing", positive=True),
+        ipopt=dict(ipopt),
+        raw=dict(cfg),
+    )
+
+
+def load_config(path: str | Path) -> ProblemConfig:
+    """Read and validate a TOML problem config."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ConfigError(str(path), f"cannot read config: {e.strerror}") from None
+    try:
+        cfg = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(str(path), f"not valid TOML: {e}") from None
+    return parse_config(cfg, name=path.stem)

@@ -1,0 +1,101 @@
+"""Transitions between jump phases: lift-off (continuity) and touchdown (inelastic impact).
+
+Phases use different coordinate views, so every link maps through the redundant
+coordinates: ``Psi_c(q_p, X) = redundant_to_minimal(pinned_to_redundant(c, q_p, X))``.
+
+* **Lift-off** (stance on toe ``c`` -> flight): ``q_m = Psi_c(q_p, X)``,
+  ``dq_m = dPsi_c/dq_p dq_p``.  The stance phase itself ends with zero normal force.
+* **Touchdown** (flight -> stance on toe ``c``), perfectly inelastic and without slip
+  (paper eq. 17-19), with the world impulse ``Lambda`` on the toe as link variables:
+  ``q_m = Psi_c(q_p, X)`` (which also puts the toe at its anchor), and
+  ``M_m(q_m) (dPsi_c/dq_p dq_p+ - dq_m-) = J_c(q_m)^T Lambda``, where ``J_c`` is the toe
+  Jacobian in minimal coordinates; the toe approaches (``n . v_toe- <= 0``); the normal
+  impulse is >= 0 and inside the friction cone (``|Lambda_t| <= mu Lambda_n``).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from catjump_opt.jump.phases import PhaseModel
+from catjump_opt.model.coordinates import CoordinateView, redundant_to_minimal
+from catjump_opt.model.robot import CHAIN_OFFSET
+from catjump_opt.ocp.spec import LinkSpec
+
+
+def pinned_to_minimal(view: CoordinateView) -> ca.Function:
+    """``(q_p, dq_p, X) -> (q_m, dq_m)`` for a pinned view."""
+    qp = ca.SX.sym("qp", view.n)
+    dqp = ca.SX.sym("dqp", view.n)
+    X = ca.SX.sym("X", 2)
+    qm = redundant_to_minimal(view.to_redundant(qp, X), view.params)
+    dqm = ca.jtimes(qm, qp, dqp)
+    return ca.Function("pinned_to_minimal", [qp, dqp, X], [qm, dqm])
+
+
+def toe_jacobian_minimal(minimal: CoordinateView, chain: str) -> ca.Function:
+    """``q_m -> (toe (2), J (2x9))`` of toe ``chain`` in minimal coordinates."""
+    qm = ca.SX.sym("qm", minimal.n)
+    q = minimal.to_redundant(qm, ca.SX(0, 1))
+    o = CHAIN_OFFSET[chain]
+    toe = q[o : o + 2]
+    return ca.Function("toe", [qm], [toe, ca.jacobian(toe, qm)])
+
+
+def lift_off_link(before: PhaseModel, after: PhaseModel) -> LinkSpec:
+    """Continuity from a stance phase (pinned view) into a flight phase (minimal view)."""
+    n, m = before.n, after.n
+    xf = ca.SX.sym("xf", 2 * n)
+    pb = ca.SX.sym("pb", 2)
+    x0 = ca.SX.sym("x0", 2 * m)
+    pa = ca.SX.sym("pa", 0)
+    w = ca.SX.sym("w", 0)
+    qm, dqm = pinned_to_minimal(before.view)(xf[:n], xf[n:], pb)
+    g = x0 - ca.vertcat(qm, dqm)
+    return LinkSpec(
+        name=f"lift_off_{before.name}",
+        before=before.name,
+        after=after.name,
+        fn=ca.Function(f"liftoff_{before.name}", [xf, pb, x0, pa, w], [g]),
+        lb=np.zeros(2 * m),
+        ub=np.zeros(2 * m),
+    )
+
+
+def impact_link(before: PhaseModel, after: PhaseModel, mu: float) -> LinkSpec:
+    """Inelastic touchdown from a flight phase into a stance phase on toe ``c``."""
+    minimal = before.view
+    chain = after.view.pinned
+    n, m = after.n, minimal.n
+    xf = ca.SX.sym("xf", 2 * m)
+    pb = ca.SX.sym("pb", 0)
+    x0 = ca.SX.sym("x0", 2 * n)
+    X = ca.SX.sym("X", 2)
+    Lam = ca.SX.sym("Lambda", 2)
+    qm_minus, dqm_minus = xf[:m], xf[m:]
+    qm_after, dqm_plus = pinned_to_minimal(after.view)(x0[:n], x0[n:], X)
+    _, J = toe_jacobian_minimal(minimal, chain)(qm_minus)
+    M = minimal.M(qm_minus, ca.SX(0, 1))
+    nrm, tan = ca.DM(after.normal), ca.DM(after.tangent)
+    v_toe = J @ dqm_minus
+    lam_n, lam_t = ca.dot(nrm, Lam), ca.dot(tan, Lam)
+    g = ca.vertcat(
+        qm_after - qm_minus,                              # position continuity (9)
+        M @ (dqm_plus - dqm_minus) - J.T @ Lam,           # impulse balance (9)
+        ca.dot(nrm, v_toe),                               # approaching: <= 0
+        mu * lam_n - lam_t, mu * lam_n + lam_t,           # impulse in the friction cone >= 0
+    )
+    lb = np.concatenate([np.zeros(18), [-np.inf], [0.0, 0.0]])
+    ub = np.concatenate([np.zeros(18), [0.0], [np.inf, np.inf]])
+    lam_lb = np.where(np.asarray(after.normal) > 0.5, 0.0, -np.inf)
+    return LinkSpec(
+        name=f"impact_{after.name}",
+        before=before.name,
+        after=after.name,
+        fn=ca.Function(f"impact_{after.name}", [xf, pb, x0, X, Lam], [g]),
+        lb=lb,
+        ub=ub,
+        w_names=("Lambda_x", "Lambda_y"),
+        w_bounds=(lam_lb, np.full(2, np.inf)),
+    )

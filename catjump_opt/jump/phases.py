@@ -1,0 +1,224 @@
+"""Per-phase formulation of the jump (implicit dynamics, contact forces, obstacles, limits).
+
+Each phase uses the coordinate view that removes its contact constraint (see
+:mod:`catjump_opt.model.coordinates`):
+
+* a stance on toe ``c`` uses ``pinned_c`` (7 coordinates, the toe anchor ``(X, Y)`` as the
+  phase's parameters ``p``): no constraint is left, and the toe force follows from Newton's law
+  for the whole robot, ``f = m (a_com + g e_y)``;
+* a flight uses the minimal view (9 coordinates).
+
+States ``x = [q_v, dq_v]``, controls ``u = tau`` (6 motor torques [N·m]), algebraic variables
+``z = ddq_v`` (accelerations).  The collocation enforces ``xdot = [dq_v, z]`` and the equations
+of motion ``M z + C dq + G - B tau - Q_fric = 0`` as an equality path constraint (implicit
+dynamics: nothing is inverted symbolically, so exact Hessians stay small).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from catjump_opt.config import PhaseConfig, ProblemConfig
+from catjump_opt.model.contact import ContactMode, surface_normal, surface_tangent
+from catjump_opt.model.coordinates import CoordinateView, pinned_contact_force
+from catjump_opt.model.robot import POINT_NAMES
+from catjump_opt.ocp.spec import PathConstraint, PhaseSpec
+
+#: Typical magnitudes used to scale the NLP variables.
+ANGLE_SCALE = 1.0
+VELOCITY_SCALE = 10.0
+ACCEL_SCALE = 200.0
+#: Points that are toes (checked with the exact block clearance).
+TOE_POINTS = ("F_toe", "R_toe")
+
+
+@dataclass(frozen=True)
+class PhaseModel:
+    """What the builder, the guess and the export need to know about one phase.
+
+    Attributes
+    ----------
+    config : PhaseConfig
+    view : CoordinateView
+    mode : ContactMode
+    normal, tangent : (2,) arrays or None
+        Surface normal/tangent of the stance (``None`` in flight).
+    """
+
+    config: PhaseConfig
+    view: CoordinateView
+    mode: ContactMode
+
+    @property
+    def name(self) -> str:
+        return self.config.name
+
+    @property
+    def n(self) -> int:
+        return self.view.n
+
+    @property
+    def normal(self) -> np.ndarray | None:
+        s = self.config.surface
+        return None if s is None else np.array(surface_normal(s))
+
+    @property
+    def tangent(self) -> np.ndarray | None:
+        s = self.config.surface
+        return None if s is None else np.array(surface_tangent(s))
+
+    def toe_force(self) -> ca.Function | None:
+        """``(q_v, dq_v, ddq_v, p) -> f (2)`` world force on the pinned toe [N]."""
+        if self.view.pinned is None:
+            return None
+        return pinned_contact_force(self.view, self.mode)
+
+
+def joint_index(view: CoordinateView) -> dict[str, int]:
+    """Position of each motorised joint angle (``th_F2`` ...) among the view's coordinates."""
+    return {n: i for i, n in enumerate(view.names) if n[-1] in "234" and n.startswith("th_")}
+
+
+def state_bounds(pm: PhaseModel, cfg: ProblemConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds on ``x = [q_v, dq_v]``: joint limits on the joint angles, loose elsewhere."""
+    n = pm.n
+    lb = np.full(2 * n, -np.inf)
+    ub = np.full(2 * n, np.inf)
+    for name, i in joint_index(pm.view).items():
+        chain, j = name[3], int(name[4]) - 2
+        lo, hi = cfg.joint_limits[chain]
+        lb[i], ub[i] = lo[j], hi[j]
+    lb[n:], ub[n:] = -60.0, 60.0  # rad/s and m/s: far beyond anything reachable
+    return lb, ub
+
+
+def _scales(pm: PhaseModel, cfg: ProblemConfig):
+    n = pm.n
+    x_scale = np.concatenate([np.full(n, ANGLE_SCALE), np.full(n, VELOCITY_SCALE)])
+    if pm.view.pinned is None:
+        x_scale[0:2] = 0.3  # junction position [m]
+    return x_scale, np.full(6, cfg.tau_max), np.full(n, ACCEL_SCALE)
+
+
+def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig) -> tuple[PathConstraint, ...]:
+    """No point of the robot inside the floor or the wall-and-roof block.
+
+    All points but the pinned toe: ``y >= floor_y``; block clearance ``>= 0`` — exact
+    (``max(x - wall_x, y - roof_y)``) for the free toes, which touch the wall or roof at
+    the end of a flight, and a smooth conservative under-estimate (log-sum-exp, smoothing
+    ``problem.clearance_smoothing``) for the other points.
+    """
+    from catjump_opt.model.contact import block_clearance
+
+    env = cfg.env
+    view = pm.view
+    keep = [i for i, nm in enumerate(POINT_NAMES) if nm != f"{view.pinned}_toe"]
+    qv = ca.SX.sym("qv", view.n)
+    p = ca.SX.sym("p", view.n_params)
+    pts = view.points(qv, p)
+    floor = ca.vertcat(*[pts[1, i] - env.floor_y for i in keep])
+    block = ca.vertcat(*[
+        block_clearance(pts[:, i], env, 0.0 if POINT_NAMES[i] in TOE_POINTS
+                        else cfg.clearance_smoothing)
+        for i in keep
+    ])
+    n = view.n
+    x = ca.SX.sym("x", 2 * n)
+    u = ca.SX.sym("u", 6)
+    z = ca.SX.sym("z", n)
+    sub = ca.Function("pts", [qv, p], [floor, block])
+    f_floor, f_block = sub(x[:n], p)
+    k = len(keep)
+    return (
+        PathConstraint("floor_clearance", ca.Function("floor_clearance", [x, u, z, p], [f_floor]),
+                       np.zeros(k), np.full(k, np.inf)),
+        PathConstraint("block_clearance", ca.Function("block_clearance", [x, u, z, p], [f_block]),
+                       np.zeros(k), np.full(k, np.inf)),
+    )
+
+
+def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
+                p_bounds: tuple[np.ndarray, np.ndarray] | None = None,
+                x0_bounds=None) -> PhaseSpec:
+    """The :class:`~catjump_opt.ocp.spec.PhaseSpec` of one jump phase.
+
+    Parameters
+    ----------
+    pm : PhaseModel
+    cfg : ProblemConfig
+    last : bool
+        The final phase (the landing) ends without lift-off.
+    p_bounds : (lb, ub)
+        Bounds of the toe anchor of a stance phase [m].
+    x0_bounds : (lb, ub) or None
+        Bounds of the initial state (the first phase starts at rest in a fixed posture).
+    """
+    view, mode = pm.view, pm.mode
+    n = view.n
+    x = ca.SX.sym("x", 2 * n)
+    u = ca.SX.sym("u", 6)
+    z = ca.SX.sym("z", n)
+    p = ca.SX.sym("p", view.n_params)
+    q, dq = x[:n], x[n:]
+    residual = view.implicit_dynamics(mode)(q, dq, z, u, ca.SX(0, 1), p)
+    dynamics = ca.Function(f"dyn_{pm.name}", [x, u, z, p], [ca.vertcat(dq, z)])
+    x_scale, u_scale, z_scale = _scales(pm, cfg)
+    path = [PathConstraint(
+        "equations_of_motion",
+        ca.Function(f"eom_{pm.name}", [x, u, z, p], [residual]),
+        np.zeros(n), np.zeros(n),
+    )]
+    if view.pinned is not None:
+        f = pm.toe_force()(q, dq, z, p)
+        nrm, tan = ca.DM(pm.normal), ca.DM(pm.tangent)
+        fn = ca.dot(nrm, f)
+        ft = ca.dot(tan, f)
+        mu = cfg.env.mu(pm.config.surface)
+        weight = cfg.robot.mass * cfg.robot.g
+        path.append(PathConstraint(
+            "normal_force", ca.Function(f"fn_{pm.name}", [x, u, z, p], [fn / weight]), 0.0, np.inf))
+        path.append(PathConstraint(
+            "friction_cone",
+            ca.Function(f"cone_{pm.name}", [x, u, z, p],
+                        [ca.vertcat(mu * fn - ft, mu * fn + ft) / weight]),
+            np.zeros(2), np.full(2, np.inf)))
+        if not last:
+            path.append(PathConstraint(
+                "lift_off", ca.Function(f"lo_{pm.name}", [x, u, z, p], [fn / weight]),
+                0.0, 0.0, where="final"))
+    path += list(clearance_constraints(pm, cfg))
+
+    if cfg.objective == "time":
+        w_effort, w_time = 0.0, 1.0
+    elif cfg.objective == "effort":
+        w_effort, w_time = 1.0, 0.0
+    else:
+        w_effort, w_time = cfg.weights["effort"], cfg.weights["time"]
+    running = ca.Function(f"L_{pm.name}", [x, u, z, p], [w_effort * ca.sumsqr(u)])
+    x0 = ca.SX.sym("x0", 2 * n)
+    xf = ca.SX.sym("xf", 2 * n)
+    T = ca.SX.sym("T")
+    terminal = ca.Function(f"Phi_{pm.name}", [x0, xf, p, T], [w_time * T])
+    return PhaseSpec(
+        name=pm.name,
+        x_names=tuple(view.names) + tuple(f"d_{s}" for s in view.names),
+        u_names=("tau_F2", "tau_F3", "tau_F4", "tau_R2", "tau_R3", "tau_R4"),
+        z_names=tuple(f"dd_{s}" for s in view.names),
+        p_names=(("X", "Y") if view.pinned else ()),
+        dynamics=dynamics,
+        n_intervals=pm.config.intervals,
+        duration=pm.config.duration,
+        x_bounds=state_bounds(pm, cfg),
+        u_bounds=(np.full(6, -cfg.tau_max), np.full(6, cfg.tau_max)),
+        p_bounds=p_bounds,
+        path=tuple(path),
+        running_cost=running if w_effort > 0 else None,
+        terminal_cost=terminal if w_time > 0 else None,
+        x_scale=x_scale,
+        u_scale=u_scale,
+        z_scale=z_scale,
+        x0_bounds=x0_bounds,
+    )
