@@ -331,6 +331,11 @@ def build(problem: ProblemSpec, transcription: Transcription,
     if not isinstance(problem, ProblemSpec):
         raise ConfigError("problem", f"expected a ProblemSpec, got {type(problem).__name__}")
     tr = transcription
+    missing = [a for a in ("x_tau", "uz_tau", "shares_end_uz", "uz_x_col", "weights",
+                           "defect_names", "defects", "interpolate") if not hasattr(tr, a)]
+    if missing:
+        raise ConfigError("transcription", f"expected a transcription object such as "
+                                           f"HermiteSimpson() or Radau(3), got {tr!r}")
     layouts: dict[str, PhaseLayout] = {}
     offset = 0
     for ph in problem.phases:

@@ -8,10 +8,10 @@ A guess is given per phase name as a :class:`PhaseGuess`.  Each of ``x``, ``u``,
 * a pair ``(s_grid (M,), values (M, n))`` interpolated linearly.
 
 Defaults: states interpolate linearly from the midpoint of ``x0_bounds`` to the midpoint of
-``xf_bounds`` where both are finite, otherwise they sit at the midpoint of ``x_bounds`` (or at
-the finite bound, or at 0); controls, algebraic variables and parameters likewise from their
-bounds; the duration at the midpoint of a finite ``(min, max)`` range, else ``2 min``.  Every
-guess value is clipped into its bounds.
+``xf_bounds`` where both are finite, stay at the one that is finite, otherwise sit at the
+midpoint of ``x_bounds`` (or at the finite bound, or at 0); controls, algebraic variables
+and parameters likewise from their bounds; the duration at the midpoint of a finite
+``(min, max)`` range, else ``2 min``.  Every guess value is clipped into its bounds.
 
 Warm start: :func:`from_result` turns a previous ``SolveResult`` into a guess.  When the new NLP
 has the same mesh signature (same transcription, phases, intervals, scales and rows) the
@@ -151,12 +151,12 @@ def phase_values(ph: PhaseSpec, lay: PhaseLayout, g: PhaseGuess | None) -> Phase
     af = _default_value(*ph.bounds("xf"))
     fin0 = np.all(np.isfinite(ph.bounds("x0")), axis=0)
     finf = np.all(np.isfinite(ph.bounds("xf")), axis=0)
-    lin = fin0 & finf
+    # linear between finite end values; constant at the one finite end; else from x_bounds
+    start = np.where(fin0, a0, np.where(finf, af, mid_x))
+    end = np.where(finf, af, start)
 
     def x_default(s: np.ndarray) -> np.ndarray:
-        out = np.repeat(mid_x[:, None], s.size, axis=1)
-        out[lin] = a0[lin, None] + (af[lin, None] - a0[lin, None]) * s[None, :]
-        return out
+        return start[:, None] + (end - start)[:, None] * s[None, :]
 
     def const(lo: np.ndarray, hi: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
         v = _default_value(lo, hi)

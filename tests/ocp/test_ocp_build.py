@@ -145,7 +145,35 @@ def test_state_bound_violation_is_reported_by_name():
     v = r.max_violation
     assert v.value > 0 and v.phase == "arc"
     assert v.constraint.startswith("defect.") or v.constraint.startswith("bound.")
-    assert L_BD > 0
+
+
+def test_default_guess_interpolates_boundary_values():
+    from catjump_opt.ocp.guess import initial_point
+
+    nlp = build(bryson_denham(4), HermiteSimpson())
+    pv = nlp.unpack(initial_point(nlp, None)[0])[0]["arc"]
+    s = nlp.layouts["arc"].s_x
+    np.testing.assert_allclose(pv.X[0], 0.0)  # x: 0 -> 0
+    np.testing.assert_allclose(pv.X[1], 1 - 2 * s)  # v: 1 -> -1
+    assert pv.T == 1.0
+    assert np.all(pv.X[0] <= L_BD)
+
+
+def test_nan_in_the_model_is_a_reported_failure():
+    ph = double_integrator("a", 4, (1.0, 1.0), x0=([-1, 0], [-1, 0]),
+                           path=(PathConstraint("root", lambda x, u, z, p: ca.sqrt(x[0]),
+                                                -np.inf, np.inf),))
+    r = solve(ProblemSpec((ph,)), HermiteSimpson())
+    assert not r.success
+    assert r.status == "Invalid_Number_Detected"
+
+
+def test_bad_transcription_object():
+    from catjump_opt.errors import ConfigError
+
+    with pytest.raises(ConfigError) as info:
+        build(bryson_denham(4), "radau")
+    assert info.value.path == "transcription"
 
 
 def _brachistochrone_with(dynamics) -> ProblemSpec:
