@@ -462,8 +462,7 @@ def select_initial_posture(
     * every toe, joint and the junction at least ``clearance`` right of the wall
       (``x >= wall_x + clearance``; the posture is assumed below the roof);
     * crouched body: both body ends (hip ``R_joint3`` and shoulder ``F_joint3``) at heights
-      within ``body_height`` [m] above the floor (this also bounds the body pitch).
-
+      within ``body_height`` [m] above the floor (this also bounds the body pitch);
     * crouched hind leg: toe-hip distance (the slider length ``l``) at most
       ``max_hind_extension`` times the stretched length ``l1 + l2 + l3`` (an instantaneous
       measure alone favours an almost stretched hind leg, which cannot push any further);
@@ -483,6 +482,8 @@ def select_initial_posture(
     CatjumpError
         If no start converges to a feasible posture.
     """
+    if not isinstance(mode, ContactMode):
+        raise ConfigError("mode", f"expected a ContactMode, got {mode!r}")
     d = _direction(direction)
     t = _tau_max(tau_max)
     lim = _joint_limits(joint_limits)
