@@ -29,12 +29,13 @@ def crossed(g0: float, g1: float, direction: int) -> bool:
     return (g0 > 0.0 and g1 <= 0.0) or (g0 < 0.0 and g1 >= 0.0)
 
 
-def crossed_any(g0: np.ndarray, g1: np.ndarray, directions: np.ndarray) -> np.ndarray:
-    """Vectorised :func:`crossed`: indices of the guards that fired, shape (k,)."""
-    down = (g0 > 0.0) & (g1 <= 0.0)
-    up = (g0 < 0.0) & (g1 >= 0.0)
-    hit = np.where(directions < 0, down, np.where(directions > 0, up, down | up))
-    return np.flatnonzero(hit)
+def crossed_any(g0: np.ndarray, g1: np.ndarray, directions) -> list[int]:
+    """:func:`crossed` for every guard: indices of the guards that fired.
+
+    A plain loop: guard vectors are short (a few entries) and this runs at every step.
+    """
+    return [i for i, (a, b, d) in enumerate(zip(g0.tolist(), g1.tolist(), directions,
+                                                   strict=True)) if crossed(a, b, d)]
 
 
 def locate_root(

@@ -87,6 +87,7 @@ class _ModeRuntime:
         self.mode = mode
         self.guards = tuple(mode.guards) + extra
         self.directions = np.array([g.direction for g in self.guards], dtype=int)
+        self.direction_list = [g.direction for g in self.guards]
         stacked = stack_guards(self.guards, nx, nu, mode.name)
         self.python_guards = bool(self.guards) and stacked is None
         proj = mode.project if isinstance(mode.project, ca.Function) else None
@@ -213,7 +214,7 @@ class Simulator:
 
         def control(t: float, xv: np.ndarray, m: str) -> np.ndarray:
             uc = np.asarray(controller(t, xv, m), dtype=float).reshape(-1)
-            if uc.size != nu or not np.all(np.isfinite(uc)):
+            if uc.size != nu or not math.isfinite(float(uc.sum())):
                 raise SimulationError(
                     f"controller returned {uc!r} (need {nu} finite values) at t={t:.9g} s "
                     f"in mode {m!r}")
@@ -252,11 +253,12 @@ class Simulator:
             event = None
             if g_prev is not None and g_start.size:
                 # an input jump at t may move an input-dependent guard across zero
-                jumped = [i for i in crossed_any(g_prev, g_start, rt.directions) if armed[i]]
+                jumped = [i for i in crossed_any(g_prev, g_start, rt.direction_list)
+                          if armed[i]]
                 if len(jumped):
                     event = (0.0, int(jumped[0]), x.copy())
             if event is None and g1.size:
-                fired = [i for i in crossed_any(g_start, g1, rt.directions) if armed[i]]
+                fired = [i for i in crossed_any(g_start, g1, rt.direction_list) if armed[i]]
                 if len(fired):
                     s_best, i_best, n_loc = self._locate(rt, x, u, h, g_start, g1, fired, t,
                                                          opts)
@@ -319,6 +321,8 @@ class Simulator:
 
     @staticmethod
     def _check_state(x: np.ndarray, t: float, mode: str, opts: RunOptions) -> None:
+        if float(np.abs(x).max(initial=0.0)) <= opts.max_state_norm:
+            return  # fast path: finite (NaN compares False) and bounded
         if not np.all(np.isfinite(x)):
             bad = np.flatnonzero(~np.isfinite(x)).tolist()
             raise SimulationError(f"non-finite state (components {bad}) at t={t:.9g} s "
@@ -335,7 +339,7 @@ class Simulator:
             raise SimulationError(f"integrator failed at t={t:.9g} s (step to {t + h:.9g} s) "
                                   f"in mode {rt.mode.name!r}: {str(e).splitlines()[-1]}") from e
         self._check_state(x1, t + h, rt.mode.name, opts)
-        if g1.size and not np.all(np.isfinite(g1)):
+        if g1.size and not math.isfinite(float(g1.sum())):
             raise SimulationError(f"non-finite guard value at t={t + h:.9g} s in mode "
                                   f"{rt.mode.name!r}")
         return x1, g0, g1

@@ -168,11 +168,18 @@ class Stepper:
         else:
             outs += [ca.MX(0, 1), ca.MX(0, 1)]
         fopts: dict = {"cse": True}
+        step = ca.Function(f"step_{safe}", [x0, uu, hh], outs, fopts)
+        if options.method == "rk4":
+            try:  # pure-SX dynamics/guards/projection: one flat SX expression (fast VM, JIT)
+                step = _jit_sx(step.expand(), {"cse": True}, prefix="sx")
+            except RuntimeError:
+                pass  # e.g. an MX linear-solver node: keep the MX graph
         if options.jit:
-            fopts.update({"jit": True, "compiler": "shell", "jit_temp_suffix": True,
-                          "jit_cleanup": True,
-                          "jit_options": {"flags": ["-O1"], "verbose": False}})
-        self._step = ca.Function(f"step_{safe}", [x0, uu, hh], outs, fopts)
+            jit_opts = {"cse": True, "jit": True, "compiler": "shell", "jit_temp_suffix": True,
+                        "jit_cleanup": True, "jit_options": {"flags": ["-O1"], "verbose": False}}
+            step = ca.Function(f"jit_{safe}", [x0, uu, hh], step(x0, uu, hh), jit_opts) \
+                if step.is_a("MXFunction") else _jit_sx(step, jit_opts)
+        self._step = step
         self._guards = guard_fn
         self._fast_step = FastCall(self._step)
         self._fast_guards = FastCall(guard_fn) if guard_fn is not None else None
@@ -197,6 +204,12 @@ class Stepper:
         if self._fast_guards is None:
             return np.zeros(0)
         return self._fast_guards(x, u)[0]
+
+
+def _jit_sx(fn: ca.Function, opts: dict, prefix: str = "jit") -> ca.Function:
+    """Copy of an SX Function rebuilt with ``opts`` (common-subexpression elimination, JIT)."""
+    ins = [ca.SX.sym(f"i{k}", fn.sparsity_in(k)) for k in range(fn.n_in())]
+    return ca.Function(f"{prefix}_{fn.name()}", ins, fn(*ins), opts)
 
 
 def stack_guards(guards, nx: int, nu: int, name: str) -> ca.Function | None:

@@ -36,6 +36,7 @@ from catjump_opt.errors import ConfigError
 from catjump_opt.model.contact import CHAINS, ContactMode, surface_normal
 from catjump_opt.model.robot import CHAIN_OFFSET, RobotModel, build_robot_model
 from catjump_opt.params import SURFACES, Environment, RobotParams
+from catjump_opt.sim.fast_dynamics import forward_dynamics_sx, impact_sx, projection_sx
 from catjump_opt.sim.projection import build_projection, constraint_residuals
 from catjump_opt.sim.system import Guard, HybridSystem, Mode, Reset
 
@@ -62,11 +63,11 @@ def _contact_rows(q, mode: ContactMode, env: Environment):
         o = CHAIN_OFFSET[chain]
         x_c, y_c = q[o], q[o + 1]
         if surface == "floor":
-            rows += [ca.MX(0), y_c - env.floor_y]
+            rows += [0 * x_c, y_c - env.floor_y]
         elif surface == "roof":
-            rows += [ca.MX(0), y_c - env.roof_y]
+            rows += [0 * x_c, y_c - env.roof_y]
         else:
-            rows += [x_c - env.wall_x, ca.MX(0)]
+            rows += [x_c - env.wall_x, 0 * y_c]
     return rows
 
 
@@ -143,7 +144,7 @@ class RobotHybrid:
                       mode: str | ContactMode) -> dict[str, float]:
         """Normal force [N] on each pinned toe (``>= 0`` pushes), ``{chain: f_n}``."""
         cm = self.contact_mode(mode)
-        fd = self.model.forward_dynamics(cm)
+        fd = self._fn["fd"][cm]
         lam_v = np.array(fd(x[:NQ], x[NQ:], u)[2]).ravel()
         out = {}
         for i, (chain, surface) in enumerate(cm.contacts):
@@ -159,12 +160,16 @@ class RobotHybrid:
         return float(self.model.energy(x[:NQ], x[NQ:])[0])
 
 
+DYNAMICS = ("sx", "model")
+
+
 def build_robot_hybrid(
     params: RobotParams | None = None,
     env: Environment | None = None,
     model: RobotModel | None = None,
-    n_projection_iter: int = 2,
+    n_projection_iter: int = 1,
     project: bool = True,
+    dynamics: str = "sx",
 ) -> RobotHybrid:
     """Build the robot's hybrid system.
 
@@ -179,14 +184,29 @@ def build_robot_hybrid(
     project : bool
         Apply the constraint projection after every step (``False`` only for studies of the
         raw drift).
+    dynamics : {"sx", "model"}
+        ``"sx"`` (default): the pure-SX Schur-complement form of
+        :mod:`catjump_opt.sim.fast_dynamics` for dynamics, guards, projection and impacts
+        (fast, JIT-able); ``"model"``: the model's own MX KKT solves
+        (``model.forward_dynamics`` / ``model.impact``).  Both are the same equations.
     """
+    if dynamics not in DYNAMICS:
+        raise ConfigError("sim.dynamics", f"expected one of {DYNAMICS}, got {dynamics!r}")
     model = model or build_robot_model(params or RobotParams(), env or Environment())
     env = model.env
     modes = {m.label: m for m in all_contact_modes()}
-    x = ca.MX.sym("x", NX)
-    u = ca.MX.sym("u", NU)
+    sym = ca.SX if dynamics == "sx" else ca.MX
+    x = sym.sym("x", NX)
+    u = sym.sym("u", NU)
     q, dq = x[:NQ], x[NQ:]
-    fns: dict[str, dict] = {"project": {}, "drift": {}}
+    fns: dict[str, dict] = {"project": {}, "drift": {}, "fd": {}, "impact": {}}
+    for cm in modes.values():
+        if dynamics == "sx":
+            fns["fd"][cm] = forward_dynamics_sx(model, cm)
+            fns["impact"][cm] = impact_sx(model, cm)
+        else:
+            fns["fd"][cm] = model.forward_dynamics(cm)
+            fns["impact"][cm] = model.impact(cm)
 
     def toe_guards(cm: ContactMode) -> list[Guard]:
         guards = []
@@ -199,14 +219,14 @@ def build_robot_hybrid(
                                     [ca.fmax(x[o] - env.wall_x, x[o + 1] - env.roof_y)])
                 guards.append(Guard(f"touchdown:{chain}:floor", floor, -1,
                                     cm.with_contact(chain, "floor").label,
-                                    _touchdown_reset(model, cm, chain, "floor"),
+                                    _touchdown_reset(model, fns, cm, chain, "floor"),
                                     kind="touchdown"))
                 guards.append(Guard(f"touchdown:{chain}:block", block, -1,
                                     cm.with_contact(chain, "wall").label,
-                                    _touchdown_reset(model, cm, chain, None),
+                                    _touchdown_reset(model, fns, cm, chain, None),
                                     kind="touchdown"))
             else:
-                fd = model.forward_dynamics(cm)
+                fd = fns["fd"][cm]
                 lam_v = fd(q, dq, u)[2]
                 i = [c for c, _ in cm.contacts].index(chain)
                 n = surface_normal(s)
@@ -218,7 +238,7 @@ def build_robot_hybrid(
 
     mode_objs = []
     for label, cm in modes.items():
-        fd = model.forward_dynamics(cm)
+        fd = fns["fd"][cm]
         dyn = ca.Function(f"dyn_{cm.ident}", [x, u], [ca.vertcat(dq, fd(q, dq, u)[0])])
 
         Jv = ca.DM(model.contact_jacobian(cm))
@@ -229,8 +249,11 @@ def build_robot_hybrid(
         def jacobian(qq, Jv=Jv):
             return ca.vertcat(model.Jb(qq), Jv)
 
-        proj = build_projection(NQ, model.M, residual, jacobian, n_iter=n_projection_iter,
-                                name=f"project_{cm.ident}")
+        if dynamics == "sx":
+            proj = projection_sx(model, cm, residual, n_iter=n_projection_iter)
+        else:
+            proj = build_projection(NQ, model.M, residual, jacobian, n_iter=n_projection_iter,
+                                    name=f"project_{cm.ident}")
         fns["project"][label] = proj
         fns["drift"][label] = constraint_residuals(NQ, residual, jacobian,
                                                    name=f"drift_{cm.ident}")
@@ -249,7 +272,8 @@ def _world_impulses(cm: ContactMode, Lam_v: np.ndarray) -> np.ndarray:
     return out
 
 
-def _touchdown_reset(model: RobotModel, before: ContactMode, chain: str, surface: str | None):
+def _touchdown_reset(model: RobotModel, fns: dict, before: ContactMode, chain: str,
+                     surface: str | None):
     """Reset of a touchdown of toe ``chain``; ``surface=None``: wall or roof by the active face."""
     env = model.env
 
@@ -259,12 +283,12 @@ def _touchdown_reset(model: RobotModel, before: ContactMode, chain: str, surface
         if s is None:
             s = "wall" if xm[o] - env.wall_x >= xm[o + 1] - env.roof_y else "roof"
         after = before.with_contact(chain, s)
-        dqp, _, Lam_v = (np.array(v).ravel() for v in model.impact(after)(xm[:NQ], xm[NQ:]))
+        dqp, _, Lam_v = (np.array(v).ravel() for v in fns["impact"][after](xm[:NQ], xm[NQ:]))
         impulse = _world_impulses(after, Lam_v)
         xp = np.concatenate([xm[:NQ], dqp])
         # the paper's rule at once: a pinned toe that would pull lifts off
         for _ in range(2):
-            lam_v = np.array(model.forward_dynamics(after)(xp[:NQ], xp[NQ:], u)[2]).ravel()
+            lam_v = np.array(fns["fd"][after](xp[:NQ], xp[NQ:], u)[2]).ravel()
             pulling = [c for i, (c, sf) in enumerate(after.contacts)
                        if -np.dot(lam_v[2 * i: 2 * i + 2], surface_normal(sf)) < 0.0]
             if not pulling:

@@ -1,0 +1,131 @@
+"""SX constrained dynamics of the robot by the paper's Schur-complement form (eq. 20-21).
+
+The model's :meth:`~catjump_opt.model.robot.RobotModel.forward_dynamics` solves the full KKT
+system with an MX linear-solver node (exact, but ~15 us per evaluation here).  For simulation
+only (never inside an NLP) this module writes the same equations as a pure SX expression:
+
+    lambda = X^{-1} (J M^{-1} f - c),  X = J M^{-1} J^T,   ddq = M^{-1} (f - J^T lambda)
+
+with ``f = B tau + Q_fric - C dq - G`` and ``c = -dJ dq``, solving with ``M`` by a symbolic
+Cholesky factorisation of each 6x6 chain block (``M`` is block diagonal and SPD) and with the
+small SPD ``X`` (3 + 2k rows) by a symbolic Cholesky factorisation too.  No pivoting is needed
+for SPD matrices, so the expression is numerically stable away from constraint singularities
+(where ``J`` loses rank and every method fails).  Agreement with the model's KKT solve is
+tested to 1e-9 in all 16 modes.
+
+The same factorisations give the impact map / velocity projection
+``dq+ = dq - M^{-1} J^T X^{-1} J dq`` and the M-metric Gauss-Newton position step
+``d = -M^{-1} J^T X^{-1} r``.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from catjump_opt.model.contact import ContactMode
+from catjump_opt.model.robot import RobotModel
+
+
+def chol(A: ca.SX) -> ca.SX:
+    """Lower Cholesky factor ``L`` (n, n) of a symmetric positive definite SX matrix."""
+    n = A.shape[0]
+    L = [[ca.SX(0) for _ in range(n)] for _ in range(n)]
+    for j in range(n):
+        s = A[j, j] - sum((L[j][k] ** 2 for k in range(j)), ca.SX(0))
+        L[j][j] = ca.sqrt(s)
+        for i in range(j + 1, n):
+            t = A[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0))
+            L[i][j] = t / L[j][j]
+    return ca.vertcat(*[ca.horzcat(*row) for row in L])
+
+
+def chol_solve(L: ca.SX, B: ca.SX) -> ca.SX:
+    """Solve ``L L^T Y = B`` by forward and back substitution (B: (n, m))."""
+    n = L.shape[0]
+    m = B.shape[1]
+    cols = []
+    for c in range(m):
+        z = [None] * n
+        for i in range(n):
+            z[i] = (B[i, c] - sum((L[i, k] * z[k] for k in range(i)), ca.SX(0))) / L[i, i]
+        y = [None] * n
+        for i in reversed(range(n)):
+            y[i] = (z[i] - sum((L[k, i] * y[k] for k in range(i + 1, n)), ca.SX(0))) / L[i, i]
+        cols.append(ca.vertcat(*y))
+    return ca.horzcat(*cols) if cols else ca.SX(n, 0)
+
+
+class BlockMassSolver:
+    """Solves with the block-diagonal mass matrix ``diag(M_F, M_R)`` (two 6x6 SPD blocks)."""
+
+    def __init__(self, M: ca.SX):
+        self.LF = chol(M[0:6, 0:6])
+        self.LR = chol(M[6:12, 6:12])
+
+    def solve(self, B: ca.SX) -> ca.SX:
+        return ca.vertcat(chol_solve(self.LF, B[0:6, :]), chol_solve(self.LR, B[6:12, :]))
+
+
+def schur_terms(model: RobotModel, mode: ContactMode, q: ca.SX):
+    """``(Minv-solver, J, Minv J^T, chol(X))`` at ``q`` for the constraints of ``mode``."""
+    J = ca.vertcat(model.Jb(q), ca.DM(model.contact_jacobian(mode)))
+    ms = BlockMassSolver(model.M(q))
+    MiJt = ms.solve(J.T)
+    LX = chol(J @ MiJt)
+    return ms, J, MiJt, LX
+
+
+def forward_dynamics_sx(model: RobotModel, mode: ContactMode) -> ca.Function:
+    """``(q, dq, tau) -> (ddq (12), lam_b (3), lam_v (2k))`` as one SX Function.
+
+    Same equations and sign conventions as ``model.forward_dynamics(mode)``.
+    """
+    q = ca.SX.sym("q", 12)
+    dq = ca.SX.sym("dq", 12)
+    tau = ca.SX.sym("tau", 6)
+    ms, J, MiJt, LX = schur_terms(model, mode, q)
+    f = (ca.DM(model.B) @ tau - ca.DM(model.friction_vector(mode)) * dq
+         - model.Cdq(q, dq) - model.G(q))
+    k = J.shape[0]
+    c = ca.vertcat(-model.dJb_dq(q, dq), ca.SX.zeros(k - 3, 1))
+    Mif = ms.solve(f)
+    lam = chol_solve(LX, J @ Mif - c)
+    ddq = Mif - MiJt @ lam
+    return ca.Function(f"fd_sx_{mode.ident}", [q, dq, tau], [ddq, lam[:3], lam[3:]],
+                       ["q", "dq", "tau"], ["ddq", "lam_b", "lam_v"])
+
+
+def impact_sx(model: RobotModel, mode_after: ContactMode) -> ca.Function:
+    """``(q, dq_minus) -> (dq_plus, Lambda_b, Lambda_v)`` (perfectly inelastic, eq. 17-19)."""
+    q = ca.SX.sym("q", 12)
+    dqm = ca.SX.sym("dq_minus", 12)
+    _, J, MiJt, LX = schur_terms(model, mode_after, q)
+    Lam = chol_solve(LX, J @ dqm)
+    return ca.Function(f"impact_sx_{mode_after.ident}", [q, dqm],
+                       [dqm - MiJt @ Lam, Lam[:3], Lam[3:]])
+
+
+def projection_sx(model: RobotModel, mode: ContactMode, residual, n_iter: int = 1) -> ca.Function:
+    """``x (24) -> x`` projected onto the constraints of ``mode`` (see :mod:`.projection`).
+
+    ``residual(q)`` gives the position residual rows matching ``[J_b; J_v]``.
+    """
+    x = ca.SX.sym("x", 24)
+    q, dq = x[:12], x[12:]
+    for _ in range(n_iter):
+        _, _, MiJt, LX = schur_terms(model, mode, q)
+        q = q - MiJt @ chol_solve(LX, residual(q))
+    _, J, MiJt, LX = schur_terms(model, mode, q)
+    dq = dq - MiJt @ chol_solve(LX, J @ dq)
+    return ca.Function(f"project_sx_{mode.ident}", [x], [ca.vertcat(q, dq)])
+
+
+def max_abs_difference(f1: ca.Function, f2: ca.Function, args: list[np.ndarray]) -> float:
+    """Largest absolute difference of all outputs of two Functions at ``args`` (testing aid)."""
+    a = f1(*args)
+    b = f2(*args)
+    a = a if isinstance(a, (list, tuple)) else [a]
+    b = b if isinstance(b, (list, tuple)) else [b]
+    return max(float(np.max(np.abs(np.array(u) - np.array(v)), initial=0.0))
+               for u, v in zip(a, b, strict=True))
