@@ -92,6 +92,10 @@ class PhaseLayout:
         Normalised times (0 = phase start, 1 = phase end) of those points.
     x_cols, uz_cols : ndarray of int, shape (n_intervals, n)
         Columns of the phase's ``X`` / ``U, Z`` matrices seen by each interval.
+    fractions : ndarray, shape (n_intervals,)
+        Interval lengths as fractions of the phase duration (sum 1).
+    starts : ndarray, shape (n_intervals,)
+        Normalised start time of each interval.
     """
 
     name: str
@@ -107,6 +111,8 @@ class PhaseLayout:
     s_uz: np.ndarray
     x_cols: np.ndarray
     uz_cols: np.ndarray
+    fractions: np.ndarray
+    starts: np.ndarray
 
     @property
     def size(self) -> int:
@@ -246,7 +252,8 @@ class NLP:
     def mesh_signature(self) -> tuple:
         """Hashable description of the mesh and variable/row layout (for warm starts)."""
         return (repr(self.transcription), self.n_var, self.n_con,
-                tuple((n, lay.n_intervals) for n, lay in self.layouts.items()),
+                tuple((n, lay.n_intervals, tuple(np.round(lay.fractions, 14)))
+                      for n, lay in self.layouts.items()),
                 tuple(self.link_slices), hashlib.sha1(self.scale.tobytes()).hexdigest())
 
 
@@ -258,8 +265,10 @@ def phase_layout(ph: PhaseSpec, tr: Transcription, offset: int) -> PhaseLayout:
     n_xo, n_uo = xt.size, ut.size
     share = 1 if tr.shares_end_uz else 0
     k = np.arange(N)[:, None]
-    s_x = np.concatenate([((k + xt[None, :]) / N).ravel(), [1.0]])
-    s_uz = ((k + ut[None, :]) / N).ravel()
+    frac = ph.mesh_fractions()
+    starts = np.concatenate([[0.0], np.cumsum(frac)[:-1]])
+    s_x = np.concatenate([(starts[:, None] + frac[:, None] * xt[None, :]).ravel(), [1.0]])
+    s_uz = (starts[:, None] + frac[:, None] * ut[None, :]).ravel()
     if share:
         s_uz = np.concatenate([s_uz, [1.0]])
     x_cols = k * n_xo + np.arange(n_xo + 1)[None, :]
@@ -267,7 +276,7 @@ def phase_layout(ph: PhaseSpec, tr: Transcription, offset: int) -> PhaseLayout:
     return PhaseLayout(
         name=ph.name, offset=offset, n_x=ph.n_x, n_u=ph.n_u, n_z=ph.n_z, n_p=ph.n_p,
         n_intervals=N, n_xpts=N * n_xo + 1, n_uzpts=N * n_uo + share, s_x=s_x, s_uz=s_uz,
-        x_cols=x_cols, uz_cols=uz_cols,
+        x_cols=x_cols, uz_cols=uz_cols, fractions=frac, starts=starts,
     )
 
 
@@ -409,7 +418,7 @@ def build(problem: ProblemSpec, transcription: Transcription,
         T = V[b["T"]]
         T_all.append(T)
         N = ph.n_intervals
-        h = T / N
+        h = T * ca.DM(lay.fractions).T  # (1, N): one interval length per mapped call
         try:
             f_int, path_rows = _interval_function(problem, i, ph, tr, ca.SX)
         except RuntimeError:
@@ -490,6 +499,9 @@ def build(problem: ProblemSpec, transcription: Transcription,
         _, xfb, pbf, _ = ends[lk.before]
         x0a, _, paf, _ = ends[lk.after]
         g_parts.append(fn(xfb, pbf, x0a, paf, V[sl]))
+        cost = problem.function(f"links[{j}].cost")
+        if cost is not None:
+            J = J + cost(xfb, pbf, x0a, paf, V[sl])
         n = fn.numel_out(0)
         lbg.append(_bvec(lk.lb, n))
         ubg.append(_bvec(lk.ub, n))

@@ -431,7 +431,7 @@ def _raw_segment(name: str, ps: PhaseSolution, tr: Transcription) -> Segment:
     n_xo = len(tr.x_tau)
     for c in missing:
         k = min(c // n_xo, lay.n_intervals - 1)
-        tau = np.array([(lay.s_x[c] * lay.n_intervals) - k])
+        tau = np.array([(lay.s_x[c] - lay.starts[k]) / lay.fractions[k]])
         _, u, z = _interval_poly(ps, tr, k, tau)
         U[:, c], Z[:, c] = u[0], z[0]
     return Segment(name=name, t=t, x=pv.X.T, u=U.T, z=Z.T, knot=knot, x_names=ps.x_names,
@@ -442,7 +442,7 @@ def _raw_segment(name: str, ps: PhaseSolution, tr: Transcription) -> Segment:
 def _interval_poly(ps: PhaseSolution, tr: Transcription, k: int, tau: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     lay, pv = ps.layout, ps.values
-    h = pv.T / lay.n_intervals
+    h = pv.T * lay.fractions[k]
     X = pv.X[:, lay.x_cols[k]]
     uc = lay.uz_cols[k]
     return tr.interpolate(X, pv.U[:, uc], pv.Z[:, uc], ps.xdot[:, uc], tau, h)
@@ -451,7 +451,6 @@ def _interval_poly(ps: PhaseSolution, tr: Transcription, k: int, tau: np.ndarray
 def _dense_segment(name: str, ps: PhaseSolution, tr: Transcription, n: int) -> Segment:
     lay, pv = ps.layout, ps.values
     N = lay.n_intervals
-    h = pv.T / N
     own_x = np.asarray(tr.x_tau)
     uz_t = np.asarray(tr.uz_tau)
     ts, xs, us, zs, kn = [], [], [], [], []
@@ -474,7 +473,7 @@ def _dense_segment(name: str, ps: PhaseSolution, tr: Transcription, n: int) -> S
                 u[m] = pv.U[:, lay.uz_cols[k - 1, -1]]
                 z[m] = pv.Z[:, lay.uz_cols[k - 1, -1]]
                 is_knot[m] = True
-        ts.append(ps.t0 + (k + taus) * h)
+        ts.append(ps.t0 + pv.T * (lay.starts[k] + lay.fractions[k] * taus))
         xs.append(x)
         us.append(u)
         zs.append(z)

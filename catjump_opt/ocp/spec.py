@@ -114,6 +114,9 @@ class PhaseSpec:
     x0_bounds, xf_bounds : (array, array) or None
         Extra simple bounds on the initial and final state (a fixed initial state becomes
         fixed NLP variables rather than equality constraints).
+    mesh : sequence of float or None
+        Relative lengths of the ``n_intervals`` intervals (positive, normalised to sum 1);
+        ``None`` is the uniform mesh.
     """
 
     name: str
@@ -137,6 +140,7 @@ class PhaseSpec:
     z_scale: Sequence[float] | None = None
     x0_bounds: Bounds | None = None
     xf_bounds: Bounds | None = None
+    mesh: Sequence[float] | None = None
 
     @property
     def n_x(self) -> int:
@@ -176,6 +180,13 @@ class PhaseSpec:
             return np.full(n, -np.inf), np.full(n, np.inf)
         return _vec(b[0], n), _vec(b[1], n)
 
+    def mesh_fractions(self) -> np.ndarray:
+        """Interval lengths as fractions of the duration, shape (n_intervals,), sum 1."""
+        if self.mesh is None:
+            return np.full(self.n_intervals, 1.0 / self.n_intervals)
+        m = np.asarray(self.mesh, dtype=float).ravel()
+        return m / m.sum()
+
     def scale(self, kind: str) -> np.ndarray:
         """Scale of one variable kind (``"x"``, ``"u"``, ``"z"``), ones by default."""
         n = {"x": self.n_x, "u": self.n_u, "z": self.n_z}[kind]
@@ -207,6 +218,9 @@ class LinkSpec:
         Names of extra decision variables of the link (e.g. impact impulses).
     w_bounds : (array, array) or None
         Bounds of ``w``, e.g. a normal impulse ``>= 0``.
+    cost : casadi.Function or callable or None
+        Optional scalar ``cost(xf_before, p_before, x0_after, p_after, w)`` added to the
+        objective (e.g. a penalty on impact impulses).
     """
 
     name: str
@@ -217,6 +231,7 @@ class LinkSpec:
     ub: Any
     w_names: tuple[str, ...] = ()
     w_bounds: Bounds | None = None
+    cost: FunctionLike | None = None
 
     @property
     def n_w(self) -> int:
@@ -445,6 +460,10 @@ def _validate_phase(ph: Any, path: str, fns: dict) -> None:
             or ph.n_intervals < 1:
         raise ConfigError(f"{path}.n_intervals", f"expected an integer >= 1, got "
                                                  f"{ph.n_intervals!r}")
+    if ph.mesh is not None:
+        _check_vec(ph.mesh, ph.n_intervals, f"{path}.mesh", positive=True)
+        if np.size(ph.mesh) != ph.n_intervals:
+            raise ConfigError(f"{path}.mesh", f"expected {ph.n_intervals} interval lengths")
     d = ph.duration
     if not isinstance(d, (tuple, list)) or len(d) != 2:
         raise ConfigError(f"{path}.duration", "expected a pair (min, max)")
@@ -518,8 +537,10 @@ def _validate_problem(pb: ProblemSpec) -> None:
         _check_bounds(lk.w_bounds, lk.n_w, f"{path}.w_bounds")
         b = pb.phases[index[lk.before]]
         a = pb.phases[index[lk.after]]
-        f = as_function(lk.fn, f"link_{j}", (b.n_x, b.n_p, a.n_x, a.n_p, lk.n_w), None,
-                        f"{path}.fn")
+        lsz = (b.n_x, b.n_p, a.n_x, a.n_p, lk.n_w)
+        f = as_function(lk.fn, f"link_{j}", lsz, None, f"{path}.fn")
+        if lk.cost is not None:
+            fns[f"{path}.cost"] = as_function(lk.cost, f"link_{j}_cost", lsz, 1, f"{path}.cost")
         n = f.numel_out(0)
         lb = _check_vec(lk.lb, n, f"{path}.lb")
         ub = _check_vec(lk.ub, n, f"{path}.ub")

@@ -210,3 +210,53 @@ def test_summary_is_json_ready():
     assert s["success"] and s["w"]["kick"] == [pytest.approx(1.5, abs=1e-6)]
     assert set(s["durations"]) == {"rest", "go"}
     assert s["max_violation"]["value"] < 1e-6
+
+
+def test_explicit_uniform_mesh_equals_default_and_graded_mesh_is_accurate():
+    from ocp_problems import lq
+
+    base = lq(8).phases[0]
+    fields = {k: getattr(base, k) for k in base.__dataclass_fields__}
+    ref = solve(lq(8), Radau(3), options={"tol": 1e-12})
+    uni = solve(ProblemSpec((PhaseSpec(**{**fields, "mesh": [3.0] * 8}),)), Radau(3),
+                options={"tol": 1e-12})
+    assert uni.objective == pytest.approx(ref.objective, abs=1e-13)
+    graded = [1.5**k for k in range(8)]  # short intervals first, where x varies fastest
+    r = solve(ProblemSpec((PhaseSpec(**{**fields, "mesh": graded}),)), Radau(3),
+              options={"tol": 1e-12})
+    assert r.success
+    seg = r.trajectory.segment("lq")
+    edges = 2.0 * np.concatenate([[0.0], np.cumsum(graded) / np.sum(graded)])
+    np.testing.assert_allclose(seg.t[::3], edges, atol=1e-14)
+    exact = np.cosh(2.0 - seg.t) / np.cosh(2.0)
+    assert np.abs(seg.x[::3, 0] - exact[::3]).max() < 1e-5
+    d = r.dense(5).segment("lq")
+    assert np.all(np.diff(d.t) > 0)
+    assert np.abs(d.x[:, 0] - np.cosh(2.0 - d.t) / np.cosh(2.0)).max() < 1e-4
+
+
+@pytest.mark.parametrize("mesh", [[1.0, 2.0], [1.0, -1.0, 1.0, 1.0]])
+def test_bad_mesh(mesh):
+    from catjump_opt.errors import ConfigError
+
+    ph = bryson_denham(4).phases[0]
+    fields = {k: getattr(ph, k) for k in ph.__dataclass_fields__}
+    with pytest.raises(ConfigError) as info:
+        ProblemSpec((PhaseSpec(**{**fields, "mesh": mesh}),))
+    assert info.value.path == "phases[0].mesh"
+
+
+def test_link_cost_on_the_impulse():
+    """J(w) = 6 - 6w + 2w^2 + c w  =>  w* = (6 - c)/4; c = 2: w* = 1, J* = 4."""
+    from ocp_problems import jump_problem
+
+    pb = jump_problem(1.0)
+    lk = pb.links[0]
+    fields = {k: getattr(lk, k) for k in lk.__dataclass_fields__}
+    fields["cost"] = lambda xf, pb_, x0, pa, w: 2.0 * w[0]
+    from catjump_opt.ocp import LinkSpec
+
+    r = solve(ProblemSpec(pb.phases, links=(LinkSpec(**fields),)), HermiteSimpson())
+    assert r.success
+    assert r.w["kick"][0] == pytest.approx(1.0, abs=1e-6)
+    assert r.objective == pytest.approx(4.0, rel=1e-6)
