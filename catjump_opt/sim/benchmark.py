@@ -1,0 +1,104 @@
+"""Speed of the robot simulation with a PD controller in the loop (ZOH).
+
+The scenario: double stance on the floor in a crouched posture, static (least-squares)
+torques plus a joint PD toward a posture offset by 0.1 rad, ``duration`` seconds at
+``rate_hz`` ZOH.  The figure of merit is simulated seconds per wall-clock second.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from catjump_opt.model.coordinates import build_view
+from catjump_opt.params import RobotParams
+from catjump_opt.sim.control import ControlSchedule
+from catjump_opt.sim.hybrid import Simulator
+from catjump_opt.sim.integrators import IntegratorOptions
+from catjump_opt.sim.robot import RobotHybrid, build_robot_hybrid
+
+#: Indices in q of the motorised joints.
+JOINTS = (3, 4, 5, 9, 10, 11)
+MODE = "F:floor+R:floor"
+
+
+@dataclass(frozen=True)
+class SpeedReport:
+    """Outcome of :func:`robot_speed_benchmark`.
+
+    Attributes
+    ----------
+    method : str
+        Integrator.
+    jit : bool
+        Whether the step Function was JIT-compiled.
+    duration : float
+        Simulated time [s].
+    wall_time : float
+        Wall-clock time of the run, excluding the one-off build/compile [s].
+    build_time : float
+        Wall-clock time of building the steppers (and compiling, with JIT) [s].
+    realtime_factor : float
+        ``duration / wall_time``.
+    n_steps : int
+        Accepted steps.
+    n_events : int
+        Events (none expected in this scenario).
+    max_drift : float
+        Largest constraint drift over the run [m, m/s].
+    """
+
+    method: str
+    jit: bool
+    duration: float
+    wall_time: float
+    build_time: float
+    realtime_factor: float
+    n_steps: int
+    n_events: int
+    max_drift: float
+
+
+def standing_state(hy: RobotHybrid) -> np.ndarray:
+    """A crouched double-stance state at rest on the floor (24,)."""
+    view = build_view("minimal", hy.params)
+    qm = np.array([0.3, 0.0, np.pi, -1.2, 1.6, -1.0, 1.2, -1.6, 1.0])
+    q, _ = view.state_to_redundant(qm, np.zeros(9))
+    qm[1] -= float(np.array(q).ravel()[7]) - hy.env.floor_y
+    q, dq = view.state_to_redundant(qm, np.zeros(9))
+    return hy.consistent_state(hy.state(np.array(q).ravel(), np.array(dq).ravel()), MODE)
+
+
+def static_torques(hy: RobotHybrid, x: np.ndarray, mode: str = MODE) -> np.ndarray:
+    """Least-norm torques (6,) [N·m] holding ``x`` at rest in ``mode``: ``G = B tau - J^T lam``."""
+    m = hy.model
+    q = x[:12]
+    J = np.vstack([np.array(m.Jb(q)), m.contact_jacobian(hy.contact_mode(mode))])
+    A = np.hstack([m.B, -J.T])
+    return np.linalg.lstsq(A, np.array(m.G(q)).ravel(), rcond=None)[0][:6]
+
+
+def robot_speed_benchmark(duration: float = 1.0, rate_hz: float = 1000.0,
+                          method: str = "rk4", jit: bool = True,
+                          params: RobotParams | None = None) -> SpeedReport:
+    """Run the PD-in-the-loop scenario and time it (see module docstring)."""
+    hy = build_robot_hybrid(params or RobotParams())
+    x0 = standing_state(hy)
+    tau0 = static_torques(hy, x0)
+    idx = list(JOINTS)
+    ref = x0[idx] + 0.1 * np.array([1, -1, 1, -1, 1, -1])
+
+    def pd(t: float, x: np.ndarray, mode: str) -> np.ndarray:
+        return tau0 + 5.0 * (ref - x[idx]) - 0.2 * x[[i + 12 for i in idx]]
+
+    sim = Simulator(hy.system, IntegratorOptions(method=method, jit=jit))
+    schedule = ControlSchedule.zoh(rate_hz)
+    t0 = time.perf_counter()
+    sim.runtime(MODE)
+    build = time.perf_counter() - t0
+    res = sim.run(x0, MODE, (0.0, duration), pd, schedule)
+    drift = max(max(hy.drift(x, m)) for x, m in zip(res.x, res.mode, strict=True))
+    return SpeedReport(method, jit, duration, res.wall_time, build, res.realtime_factor,
+                       res.n_steps, len(res.events), drift)

@@ -1,0 +1,59 @@
+"""The speed benchmark scenario, the JIT path and the model-KKT dynamics path."""
+
+from __future__ import annotations
+
+import math
+import shutil
+
+import numpy as np
+import pytest
+
+from catjump_opt.errors import ConfigError
+from catjump_opt.model.coordinates import build_view
+from catjump_opt.params import ChainParams, RobotParams
+from catjump_opt.sim import ControlSchedule, IntegratorOptions, Simulator
+from catjump_opt.sim.benchmark import MODE, robot_speed_benchmark, standing_state, static_torques
+from catjump_opt.sim.robot import build_robot_hybrid
+
+
+def test_benchmark_scenario_runs_at_fixed_rate_without_events_or_drift():
+    rep = robot_speed_benchmark(duration=0.05, method="rk4", jit=False)
+    assert rep.n_steps == 50 and rep.n_events == 0
+    assert rep.max_drift < 1e-8
+    assert rep.realtime_factor == pytest.approx(0.05 / rep.wall_time)
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="JIT needs a C compiler")
+def test_jit_step_gives_the_same_trajectory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # CasADi writes its temporary sources to the cwd
+    hy = build_robot_hybrid()
+    x0 = standing_state(hy)
+    tau = static_torques(hy, x0) + 0.05  # unbalanced: the robot moves
+
+    def run(jit):
+        return Simulator(hy.system, IntegratorOptions(method="rk4", jit=jit)).run(
+            x0, MODE, (0.0, 0.03), lambda t, x, m: tau, ControlSchedule.zoh(1000))
+
+    a, b = run(False), run(True)
+    assert np.abs(a.x_final - x0).max() > 1e-5
+    np.testing.assert_allclose(b.x, a.x, atol=1e-12)
+
+
+def test_model_kkt_path_gives_the_same_touchdown():
+    params = RobotParams(fore=ChainParams(V=(0, 0, 0, 0)), rear=ChainParams(V=(0, 0, 0, 0)))
+    view = build_view("minimal", params)
+    qm = np.array([0.3, 0.0, np.pi + 0.05, -1.2, 1.6, -1.0, 1.2, -1.6, 1.0])
+    q, dq = view.state_to_redundant(qm, np.zeros(9))
+    x0 = np.concatenate([np.array(q).ravel(), np.array(dq).ravel()])
+    x0[[1, 7]] += 0.05 - min(x0[1], x0[7])
+    t_exp = math.sqrt(2 * min(x0[1], x0[7]) / params.g)
+    out = {}
+    for dyn in ("sx", "model"):
+        hy = build_robot_hybrid(params, dynamics=dyn)
+        res = Simulator(hy.system, IntegratorOptions(method="rk4")).run(
+            x0, "flight", (0.0, 0.12), schedule=ControlSchedule.zoh(1000))
+        out[dyn] = res
+        assert abs(res.events[0].t - t_exp) < 1e-6
+    np.testing.assert_allclose(out["sx"].x_final, out["model"].x_final, atol=1e-8)
+    with pytest.raises(ConfigError, match="sim.dynamics"):
+        build_robot_hybrid(params, dynamics="explicit")

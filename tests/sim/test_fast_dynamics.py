@@ -1,0 +1,50 @@
+"""The simulator's SX Schur-complement dynamics against the model's KKT solves (all modes)."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from catjump_opt.model.coordinates import build_view
+from catjump_opt.model.robot import build_robot_model
+from catjump_opt.sim.fast_dynamics import (
+    chol,
+    chol_solve,
+    forward_dynamics_sx,
+    impact_sx,
+    max_abs_difference,
+)
+from catjump_opt.sim.robot import all_contact_modes
+
+
+def test_symbolic_cholesky_solves_spd_systems():
+    rng = np.random.default_rng(1)
+    A = rng.normal(size=(5, 5))
+    A = A @ A.T + 5 * np.eye(5)
+    B = rng.normal(size=(5, 2))
+    S = ca.SX.sym("A", 5, 5)
+    R = ca.SX.sym("B", 5, 2)
+    L = chol(S)
+    f = ca.Function("f", [S, R], [L, chol_solve(L, R)])
+    Lnum, Y = (np.array(v) for v in f(A, B))
+    np.testing.assert_allclose(Lnum, np.linalg.cholesky(A), atol=1e-12)
+    np.testing.assert_allclose(Y, np.linalg.solve(A, B), atol=1e-12)
+
+
+@pytest.mark.parametrize("mode", all_contact_modes(), ids=lambda m: m.label)
+def test_schur_dynamics_and_impacts_equal_model_kkt(mode):
+    model = build_robot_model()
+    view = build_view("minimal", model.params)
+    rng = np.random.default_rng(7)
+    fd_sx, fd_kkt = forward_dynamics_sx(model, mode), model.forward_dynamics(mode)
+    im_sx, im_kkt = impact_sx(model, mode), model.impact(mode)
+    for _ in range(4):
+        qm = rng.uniform(-1.0, 1.0, 9)
+        qm[2] += np.pi
+        q, dq = view.state_to_redundant(qm, rng.normal(size=9))
+        q, dq = np.array(q).ravel(), np.array(dq).ravel()
+        tau = rng.normal(size=6)
+        scale = 1.0 + float(np.abs(np.array(fd_kkt(q, dq, tau)[0])).max())
+        assert max_abs_difference(fd_sx, fd_kkt, [q, dq, tau]) < 1e-10 * scale
+        assert max_abs_difference(im_sx, im_kkt, [q, dq]) < 1e-10 * (1 + np.abs(dq).max())
