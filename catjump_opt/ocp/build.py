@@ -312,8 +312,7 @@ def _interval_function(pb: ProblemSpec, i: int, ph: PhaseSpec, tr: Transcription
     if L is None:
         cost = sym.zeros(1, 1)
     else:
-        w = tr.weights
-        cost = h * sum(w[j] * L(*cols[j], p) for j in range(nuc))
+        cost = tr.quadrature([L(*cols[j], p) for j in range(nuc)], h)
     f = ca.Function(f"{ph.name}_interval", [X, U, Z, p, h], [defects, path, cost],
                     ["X", "U", "Z", "p", "h"], ["defects", "path", "cost"])
     return f, path_rows
@@ -341,7 +340,8 @@ def build(problem: ProblemSpec, transcription: Transcription,
         raise ConfigError("problem", f"expected a ProblemSpec, got {type(problem).__name__}")
     tr = transcription
     missing = [a for a in ("x_tau", "uz_tau", "shares_end_uz", "uz_x_col", "weights",
-                           "defect_names", "defects", "interpolate") if not hasattr(tr, a)]
+                           "defect_names", "defects", "quadrature", "interpolate")
+               if not hasattr(tr, a)]
     if missing:
         raise ConfigError("transcription", f"expected a transcription object such as "
                                            f"HermiteSimpson() or Radau(3), got {tr!r}")

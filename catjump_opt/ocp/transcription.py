@@ -9,7 +9,8 @@ An interval of length ``h`` is described on normalised time ``tau`` in ``[0, 1]`
   If ``shares_end_uz`` is true, the interval also uses ``u``/``z`` at its end, owned by the next
   interval (or by the phase's extra final point).
 * ``uz_x_col[j]`` is the state column at the j-th ``u``/``z`` column the interval sees.
-* ``weights[j]``: quadrature weights on those columns, ``int_0^1 L dtau ~ sum_j w_j L_j``.
+* ``weights[j]``: quadrature weights on those columns, ``int_0^1 L dtau ~ sum_j w_j L_j``;
+  ``quadrature(L, h)`` returns ``h sum_j w_j L_j``.
 * ``defects(X, F, h)``: the collocation equations (zero when satisfied), with ``X`` the
   ``(n_x, n_xcols)`` state columns and ``F`` the ``(n_x, n_uzcols)`` dynamics values.
 * ``interpolate(X, U, Z, F, tau, h)``: the interval's own interpolating polynomials
@@ -51,6 +52,8 @@ class Transcription(Protocol):
     def defect_names(self) -> tuple[str, ...]: ...
 
     def defects(self, X: Any, F: Any, h: Any) -> Any: ...
+
+    def quadrature(self, L: Any, h: Any) -> Any: ...
 
     def interpolate(self, X: np.ndarray, U: np.ndarray, Z: np.ndarray, F: np.ndarray,
                     tau: np.ndarray, h: float = 1.0
@@ -107,6 +110,10 @@ class HermiteSimpson:
         simpson = x1 - x0 - h / 6 * (f0 + 4 * fm + f1)
         hermite = xm - (x0 + x1) / 2 - h / 8 * (f0 - f1)
         return ca.vertcat(simpson, hermite)
+
+    def quadrature(self, L: Any, h: Any) -> Any:
+        """``h * sum_j w_j L_j`` for the values ``L_j`` at the interval's u/z columns."""
+        return h * sum(w * L[j] for j, w in enumerate(self.weights))
 
     def interpolate(self, X: np.ndarray, U: np.ndarray, Z: np.ndarray, F: np.ndarray,
                     tau: np.ndarray, h: float = 1.0
@@ -215,6 +222,10 @@ class Radau:
         D = ca.DM(self._derivative_matrix())
         R = ca.mtimes(X, D) - h * F
         return ca.vec(R)
+
+    def quadrature(self, L: Any, h: Any) -> Any:
+        """``h * sum_j w_j L_j`` for the values ``L_j`` at the interval's u/z columns."""
+        return h * sum(w * L[j] for j, w in enumerate(self.weights))
 
     def interpolate(self, X: np.ndarray, U: np.ndarray, Z: np.ndarray, F: np.ndarray,
                     tau: np.ndarray, h: float = 1.0
