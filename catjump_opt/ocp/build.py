@@ -29,7 +29,7 @@ import casadi as ca
 import numpy as np
 
 from catjump_opt.errors import ConfigError
-from catjump_opt.ocp.spec import PhaseSpec, ProblemSpec
+from catjump_opt.ocp.spec import PhaseSpec, ProblemSpec, function_name
 from catjump_opt.ocp.transcription import Transcription
 
 _PARALLEL = ("serial", "thread")
@@ -313,7 +313,8 @@ def _interval_function(pb: ProblemSpec, i: int, ph: PhaseSpec, tr: Transcription
         cost = sym.zeros(1, 1)
     else:
         cost = tr.quadrature([L(*cols[j], p) for j in range(nuc)], h)
-    f = ca.Function(f"{ph.name}_interval", [X, U, Z, p, h], [defects, path, cost],
+    f = ca.Function(function_name(f"{ph.name}_interval"), [X, U, Z, p, h],
+                    [defects, path, cost],
                     ["X", "U", "Z", "p", "h"], ["defects", "path", "cost"])
     return f, path_rows
 

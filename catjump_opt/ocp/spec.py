@@ -17,6 +17,7 @@ Phases and links are referred to by name everywhere in the public API.  Validati
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -366,6 +367,14 @@ def _check_names(names: Any, path: str) -> None:
         seen.add(s)
 
 
+def function_name(name: str) -> str:
+    """A valid CasADi Function name derived from any user-given name."""
+    ident = re.sub(r"_+", "_", re.sub(r"[^A-Za-z0-9]", "_", str(name))).strip("_")
+    if not re.match(r"[A-Za-z]", ident) or ident in ("null", "jac", "hess"):
+        ident = f"f_{ident}".rstrip("_")
+    return ident
+
+
 def as_function(fn: Any, name: str, sizes: Sequence[int], n_out: int | None,
                 path: str) -> ca.Function:
     """Wrap ``fn`` into a ``casadi.Function`` with column inputs of the given sizes.
@@ -392,6 +401,7 @@ def as_function(fn: Any, name: str, sizes: Sequence[int], n_out: int | None,
     ConfigError
         If ``fn`` has the wrong arity, input shapes or output size, or raises.
     """
+    name = function_name(name)
     args = [ca.SX.sym(f"a{i}", n) for i, n in enumerate(sizes)]
     if isinstance(fn, ca.Function):
         if fn.n_in() != len(sizes):
@@ -435,7 +445,7 @@ def _check_constraint(c: Any, cls: type, sizes: Sequence[int], path: str,
         raise ConfigError(path, f"expected a {cls.__name__}, got {type(c).__name__}")
     if not isinstance(c.name, str) or not c.name:
         raise ConfigError(f"{path}.name", "expected a non-empty string")
-    f = as_function(c.fn, c.name.replace(" ", "_"), sizes, None, f"{path}.fn")
+    f = as_function(c.fn, c.name, sizes, None, f"{path}.fn")
     n = f.numel_out(0)
     lb = _check_vec(c.lb, n, f"{path}.lb")
     ub = _check_vec(c.ub, n, f"{path}.ub")

@@ -260,3 +260,24 @@ def test_link_cost_on_the_impulse():
     assert r.success
     assert r.w["kick"][0] == pytest.approx(1.0, abs=1e-6)
     assert r.objective == pytest.approx(4.0, rel=1e-6)
+
+
+def test_names_need_not_be_identifiers():
+    """Phase, constraint and link names with spaces, dashes and brackets are fine."""
+    from ocp_problems import jump_problem
+
+    from catjump_opt.ocp import LinkSpec
+
+    pb = jump_problem(1.0)
+    a, b = pb.phases
+    fa = {k: getattr(a, k) for k in a.__dataclass_fields__}
+    fb = {k: getattr(b, k) for k in b.__dataclass_fields__}
+    fa["name"], fb["name"] = "rear stance", "wall-kick[1]"
+    fb["path"] = (PathConstraint("speed limit.v", lambda x, u, z, p: x[1], -10.0, 10.0),)
+    lk = pb.links[0]
+    fl = {k: getattr(lk, k) for k in lk.__dataclass_fields__}
+    fl.update(name="impact 1", before="rear stance", after="wall-kick[1]")
+    r = solve(ProblemSpec((PhaseSpec(**fa), PhaseSpec(**fb)), links=(LinkSpec(**fl),)),
+              Radau(3))
+    assert r.success and r.w["impact 1"][0] == pytest.approx(1.5, abs=1e-6)
+    assert r.trajectory.names == ("rear stance", "wall-kick[1]")
