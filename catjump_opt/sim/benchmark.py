@@ -82,8 +82,12 @@ def static_torques(hy: RobotHybrid, x: np.ndarray, mode: str = MODE) -> np.ndarr
 
 def robot_speed_benchmark(duration: float = 1.0, rate_hz: float = 1000.0,
                           method: str = "rk4", jit: bool = True,
-                          params: RobotParams | None = None) -> SpeedReport:
-    """Run the PD-in-the-loop scenario and time it (see module docstring)."""
+                          params: RobotParams | None = None,
+                          jit_dir: str | None = None) -> SpeedReport:
+    """Run the PD-in-the-loop scenario and time it (see module docstring).
+
+    ``jit_dir``: parent folder of the JIT build folders (default: the system temp folder).
+    """
     hy = build_robot_hybrid(params or RobotParams())
     x0 = standing_state(hy)
     tau0 = static_torques(hy, x0)
@@ -93,7 +97,7 @@ def robot_speed_benchmark(duration: float = 1.0, rate_hz: float = 1000.0,
     def pd(t: float, x: np.ndarray, mode: str) -> np.ndarray:
         return tau0 + 5.0 * (ref - x[idx]) - 0.2 * x[[i + 12 for i in idx]]
 
-    sim = Simulator(hy.system, IntegratorOptions(method=method, jit=jit))
+    sim = Simulator(hy.system, IntegratorOptions(method=method, jit=jit, jit_dir=jit_dir))
     schedule = ControlSchedule.zoh(rate_hz)
     t0 = time.perf_counter()
     sim.runtime(MODE)

@@ -20,6 +20,8 @@ costs a single CasADi call.
 
 from __future__ import annotations
 
+import os
+import tempfile
 from dataclasses import dataclass
 
 import casadi as ca
@@ -46,6 +48,9 @@ class IntegratorOptions:
         Collocation degree.
     jit : bool
         JIT-compile the step Function (C compiler ``gcc`` via CasADi's ``shell`` compiler).
+    jit_dir : str or None
+        Parent folder of the per-mode build folders (``tempfile.mkdtemp``); ``None`` uses the
+        system temporary folder.  Nothing is written to the working directory.
     """
 
     method: str = "cvodes"
@@ -54,6 +59,7 @@ class IntegratorOptions:
     n_substeps: int = 1
     degree: int = 3
     jit: bool = False
+    jit_dir: str | None = None
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -175,8 +181,11 @@ class Stepper:
             except RuntimeError:
                 pass  # e.g. an MX linear-solver node: keep the MX graph
         if options.jit:
+            build_dir = tempfile.mkdtemp(prefix=f"catjump_jit_{safe}_", dir=options.jit_dir)
             jit_opts = {"cse": True, "jit": True, "compiler": "shell", "jit_temp_suffix": True,
-                        "jit_cleanup": True, "jit_options": {"flags": ["-O1"], "verbose": False}}
+                        "jit_cleanup": True, "jit_name": "jit_step",
+                        "jit_options": {"flags": ["-O1"], "verbose": False,
+                                        "directory": os.path.join(build_dir, "")}}
             step = ca.Function(f"jit_{safe}", [x0, uu, hh], step(x0, uu, hh), jit_opts) \
                 if step.is_a("MXFunction") else _jit_sx(step, jit_opts)
         self._step = step

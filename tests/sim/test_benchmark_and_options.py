@@ -25,18 +25,21 @@ def test_benchmark_scenario_runs_at_fixed_rate_without_events_or_drift():
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="JIT needs a C compiler")
 def test_jit_step_gives_the_same_trajectory(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)  # CasADi writes its temporary sources to the cwd
+    monkeypatch.chdir(tmp_path)  # nothing may land in the working directory either
     hy = build_robot_hybrid()
     x0 = standing_state(hy)
     tau = static_torques(hy, x0) + 0.05  # unbalanced: the robot moves
 
     def run(jit):
-        return Simulator(hy.system, IntegratorOptions(method="rk4", jit=jit)).run(
+        opts = IntegratorOptions(method="rk4", jit=jit, jit_dir=str(tmp_path))
+        return Simulator(hy.system, opts).run(
             x0, MODE, (0.0, 0.03), lambda t, x, m: tau, ControlSchedule.zoh(1000))
 
     a, b = run(False), run(True)
     assert np.abs(a.x_final - x0).max() > 1e-5
     np.testing.assert_allclose(b.x, a.x, atol=1e-12)
+    built = [p.name for p in tmp_path.iterdir()]
+    assert built and all(name.startswith("catjump_jit_") for name in built)
 
 
 def test_model_kkt_path_gives_the_same_touchdown():
