@@ -182,7 +182,7 @@ class Simulator:
         t0, tf = (float(t_span[0]), float(t_span[1]))
         if not (math.isfinite(t0) and math.isfinite(tf) and tf > t0):
             raise ConfigError("t_span", f"need finite t0 < tf, got {t_span!r}")
-        x = np.asarray(x0, dtype=float).reshape(-1)
+        x = np.array(x0, dtype=float).reshape(-1)  # a copy
         if x.size != nx:
             raise ConfigError("x0", f"expected {nx} elements, got {x.size}")
         rt = self.runtime(mode)
@@ -193,6 +193,7 @@ class Simulator:
         if schedule.kind == "continuous":
             max_step = min(max_step, schedule.period)
         breaks = np.asarray(disturbance.breakpoints(t0, tf), dtype=float)
+        disturbed = not isinstance(disturbance, NoDisturbance)
 
         ts: list[float] = []
         xs: list[np.ndarray] = []
@@ -201,8 +202,9 @@ class Simulator:
         events: list[SimEvent] = []
 
         def record(t: float, xv: np.ndarray, m: str) -> None:
+            # every state passed here is a fresh array (stepper outputs are copies)
             ts.append(t)
-            xs.append(xv.copy())
+            xs.append(xv)
             us.append(None)
             ms.append(m)
 
@@ -240,11 +242,12 @@ class Simulator:
             t_next = min(tf, t + max_step)
             if schedule.kind == "zoh":
                 t_next = min(t_next, t0 + k_tick * schedule.period)
-            j = np.searchsorted(breaks, t + span_eps, side="right")
-            if j < breaks.size:
-                t_next = min(t_next, float(breaks[j]))
+            if breaks.size:
+                j = np.searchsorted(breaks, t + span_eps, side="right")
+                if j < breaks.size:
+                    t_next = min(t_next, float(breaks[j]))
             h = t_next - t
-            u = u_ctrl + disturbance(t)
+            u = u_ctrl + disturbance(t) if disturbed else u_ctrl
             fill_inputs(u)
             x1, g_start, g1 = self._step(rt, x, u, h, t, opts)
             n_calls += 1
@@ -282,7 +285,7 @@ class Simulator:
                     break
                 res = guard.reset(xe, u) if guard.reset is not None else Reset(xe.copy())
                 new_mode = res.mode or guard.next_mode or rt.mode.name
-                xp = np.asarray(res.x, dtype=float).reshape(-1)
+                xp = np.array(res.x, dtype=float).reshape(-1)  # a copy
                 self._check_state(xp, te, new_mode, opts)
                 rt_new = self.runtime(new_mode)
                 if rt_new.mode.project is not None:

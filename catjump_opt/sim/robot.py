@@ -15,7 +15,8 @@ Events (the paper's switching rule, section 2.2):
   (eq. 17-19); afterwards every pinned toe whose normal force (with the held torque) is
   negative is released at once (so an impact never leaves a pulling contact);
 * lift-off of a pinned toe: guard = its normal force ``f_n = -lambda_v . n`` (direction -1,
-  reaching zero); the reset is the identity.
+  reaching zero); the reset is the identity;
+* optionally (``friction_check=True``) a terminal slip guard on the friction-cone margin.
 
 Drift: after every step (inside the same CasADi call) the state is projected onto the
 constraints of the mode with :func:`catjump_opt.sim.projection.build_projection`: two
@@ -33,7 +34,7 @@ import casadi as ca
 import numpy as np
 
 from catjump_opt.errors import ConfigError
-from catjump_opt.model.contact import CHAINS, ContactMode, surface_normal
+from catjump_opt.model.contact import CHAINS, ContactMode, surface_normal, surface_tangent
 from catjump_opt.model.robot import CHAIN_OFFSET, RobotModel, build_robot_model
 from catjump_opt.params import SURFACES, Environment, RobotParams
 from catjump_opt.sim.fast_dynamics import forward_dynamics_sx, impact_sx, projection_sx
@@ -140,6 +141,20 @@ class RobotHybrid:
         """``(position drift [m or rad], velocity drift)`` of the mode's constraints."""
         return tuple(float(v) for v in self._fn["drift"][self.label(mode)](x))
 
+    def contact_forces(self, x: np.ndarray, u: np.ndarray,
+                       mode: str | ContactMode) -> dict[str, tuple[float, float]]:
+        """``{chain: (f_n, f_t)}`` [N]: normal and tangential world force on each pinned toe.
+
+        The tangent is ``surface_tangent(surface)`` (the normal rotated by -90 degrees).
+        """
+        cm = self.contact_mode(mode)
+        lam_v = np.array(self._fn["fd"][cm](x[:NQ], x[NQ:], u)[2]).ravel()
+        out = {}
+        for i, (chain, surface) in enumerate(cm.contacts):
+            f = -lam_v[2 * i: 2 * i + 2]
+            out[chain] = (float(f @ surface_normal(surface)), float(f @ surface_tangent(surface)))
+        return out
+
     def normal_forces(self, x: np.ndarray, u: np.ndarray,
                       mode: str | ContactMode) -> dict[str, float]:
         """Normal force [N] on each pinned toe (``>= 0`` pushes), ``{chain: f_n}``."""
@@ -170,6 +185,7 @@ def build_robot_hybrid(
     n_projection_iter: int = 1,
     project: bool = True,
     dynamics: str = "sx",
+    friction_check: bool = False,
 ) -> RobotHybrid:
     """Build the robot's hybrid system.
 
@@ -189,6 +205,12 @@ def build_robot_hybrid(
         :mod:`catjump_opt.sim.fast_dynamics` for dynamics, guards, projection and impacts
         (fast, JIT-able); ``"model"``: the model's own MX KKT solves
         (``model.forward_dynamics`` / ``model.impact``).  Both are the same equations.
+    friction_check : bool
+        Add a terminal guard ``slip:<chain>:<surface>`` per pinned toe on the Coulomb cone
+        margin ``mu f_n - |f_t|`` (direction -1): the run stops, with status
+        ``terminal_event``, where the no-slip assumption stops holding (toes never slide in
+        this model).  Only crossings during a stance are seen, not a contact that starts
+        outside the cone.
     """
     if dynamics not in DYNAMICS:
         raise ConfigError("sim.dynamics", f"expected one of {DYNAMICS}, got {dynamics!r}")
@@ -234,6 +256,13 @@ def build_robot_hybrid(
                 guards.append(Guard(f"liftoff:{chain}:{s}",
                                     ca.Function(f"fn_{chain}_{s}", [x, u], [fn]), -1,
                                     cm.with_contact(chain, None).label, None, kind="liftoff"))
+                if friction_check:
+                    t_ = surface_tangent(s)
+                    ft = -(t_[0] * lam_v[2 * i] + t_[1] * lam_v[2 * i + 1])
+                    margin = env.mu(s) * fn - ca.fabs(ft)
+                    guards.append(Guard(f"slip:{chain}:{s}",
+                                        ca.Function(f"slip_{chain}_{s}", [x, u], [margin]), -1,
+                                        None, None, terminal=True, kind="slip"))
         return guards
 
     mode_objs = []

@@ -247,3 +247,30 @@ def test_robot_nan_torque_raises_with_mode(hy, view):
         Simulator(hy.system, IntegratorOptions(method="rk4")).run(
             x0, "flight", (0.0, 0.05), lambda t, x, m: np.full(6, np.inf if t > 0.01 else 0.0),
             ControlSchedule.zoh(1000), options=RunOptions())
+
+
+def test_friction_check_stops_where_the_cone_margin_vanishes(view):
+    from catjump_opt.model.robot import build_robot_model
+    from catjump_opt.params import Environment
+
+    env = Environment(mu_floor=0.3)
+    model = build_robot_model(UNDAMPED, env)
+    hy_f = build_robot_hybrid(model=model, friction_check=True)
+    x0, mode = _standing(hy_f, view)
+    tau0 = _static_torques(hy_f.model, x0[:12], hy_f.contact_mode(mode))
+    f0 = hy_f.contact_forces(x0, tau0, mode)
+    assert all(abs(ft) < 0.3 * fn for fn, ft in f0.values())  # starts inside the cone
+    tau = tau0 + np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0])
+    res = Simulator(hy_f.system, IntegratorOptions(method="rk4")).run(
+        x0, mode, (0.0, 0.2), controller=lambda t, x, m: tau, schedule=ControlSchedule.zoh(1000))
+    assert res.status == "terminal_event" and res.events[-1].kind == "slip"
+    ev = res.events[-1]
+    chain = ev.name.split(":")[1]
+    # independent evaluation with the model's own KKT solve
+    from catjump_opt.model.dynamics import contact_forces
+
+    cm = hy_f.contact_mode(ev.mode_before)
+    lam_v = np.array(model.forward_dynamics(cm)(ev.x_minus[:12], ev.x_minus[12:], tau)[2])
+    f = contact_forces(cm, lam_v)[chain]
+    assert abs(0.3 * f[1] - abs(f[0])) < 1e-6
+    assert res.t_final == ev.t
