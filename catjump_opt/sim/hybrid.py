@@ -125,8 +125,9 @@ class Simulator:
         self.system = system
         self.integrator = integrator or IntegratorOptions()
         self.stop_guards = tuple(
-            Guard(g.name, g.fn, g.direction, None, None, True, g.kind if g.kind != "event"
-                  else "stop") for g in stop_guards
+            Guard(g.name, g.fn, g.direction, None, None, True,
+                  g.kind if g.kind != "event" else "stop", g.fire_on_entry)
+            for g in stop_guards
         )
         self._runtime: dict[str, _ModeRuntime] = {}
 
@@ -251,10 +252,17 @@ class Simulator:
             fill_inputs(u)
             x1, g_start, g1 = self._step(rt, x, u, h, t, opts)
             n_calls += 1
-            if armed is None:
-                armed = _armed(g_start, rt.directions, opts.guard_zero_tol)
             event = None
-            if g_prev is not None and g_start.size:
+            if armed is None:  # the run starts or a mode was just entered
+                armed = _armed(g_start, rt.directions, opts.guard_zero_tol)
+                tol = opts.guard_zero_tol
+                for i, (gv, d) in enumerate(zip(g_start.tolist(), rt.direction_list,
+                                                strict=True)):
+                    if rt.guards[i].fire_on_entry and (d < 0 and gv < -tol or
+                                                       d > 0 and gv > tol):
+                        event = (0.0, i, x.copy())
+                        break
+            if event is None and g_prev is not None and g_start.size:
                 # an input jump at t may move an input-dependent guard across zero
                 jumped = [i for i in crossed_any(g_prev, g_start, rt.direction_list)
                           if armed[i]]

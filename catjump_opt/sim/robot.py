@@ -255,7 +255,8 @@ def build_robot_hybrid(
                 fn = -(n[0] * lam_v[2 * i] + n[1] * lam_v[2 * i + 1])
                 guards.append(Guard(f"liftoff:{chain}:{s}",
                                     ca.Function(f"fn_{chain}_{s}", [x, u], [fn]), -1,
-                                    cm.with_contact(chain, None).label, None, kind="liftoff"))
+                                    cm.with_contact(chain, None).label, None, kind="liftoff",
+                                    fire_on_entry=True))
                 if friction_check:
                     t_ = surface_tangent(s)
                     ft = -(t_[0] * lam_v[2 * i] + t_[1] * lam_v[2 * i + 1])

@@ -76,6 +76,10 @@ class Guard:
         Stop the simulation at this event.
     kind : str
         Free label of the event family (``"touchdown"``, ``"liftoff"``, ``"stop"``...).
+    fire_on_entry : bool
+        Fire at once when the run starts, or a mode is entered, with this guard already past
+        zero in its direction (by more than ``RunOptions.guard_zero_tol``), instead of waiting
+        for a crossing; e.g. a contact that would have to pull is released immediately.
     """
 
     name: str
@@ -85,6 +89,7 @@ class Guard:
     reset: ResetFn | None = None
     terminal: bool = False
     kind: str = "event"
+    fire_on_entry: bool = False
 
     def __post_init__(self) -> None:
         if self.direction not in (-1, 0, 1):

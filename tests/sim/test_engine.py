@@ -249,3 +249,17 @@ def test_simulator_reuse_and_config_errors():
     with pytest.raises(SimulationError, match="controller returned"):
         sim.run(np.array([1.0, 0.0]), "flight", (0.0, 0.1),
                 controller=lambda t, x, m: np.array([np.nan]))
+
+
+def test_fire_on_entry_guard_fires_at_start_only_when_flagged():
+    xs = ca.SX.sym("x", 1)
+    us = ca.SX.sym("u", 1)
+    f = ca.Function("f", [xs, us], [ca.SX(1)])  # x = x0 + t
+    g = ca.Function("g", [xs, us], [xs[0]])  # starts negative, crosses upward at t = 0.5
+    sys_ = HybridSystem((Mode("m", f),), 1, 1)
+    start = np.array([-0.5])
+    eager = simulate(sys_, start, "m", (0.0, 1.0),
+                     stop_guards=[Guard("pos", g, direction=-1, fire_on_entry=True)])
+    assert eager.status == "terminal_event" and eager.t_final == 0.0
+    lazy = simulate(sys_, start, "m", (0.0, 1.0), stop_guards=[Guard("pos", g, direction=-1)])
+    assert lazy.status == "t_final"  # it never crosses downward

@@ -194,9 +194,11 @@ def test_standing_at_rest_stays_at_rest_without_drift(hy, view):
 
 def test_liftoff_fires_when_the_normal_force_reaches_zero(hy, view):
     x0, mode = _standing(hy, view)
-    tau = np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0])  # unbalanced: the robot tips, a toe unloads
+    tau = _static_torques(hy.model, x0[:12], hy.contact_mode(mode))
+    tau = tau + np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0])  # unbalanced: it tips, a toe unloads
+    assert min(hy.normal_forces(x0, tau, mode).values()) > 0  # both toes push at the start
     res = Simulator(hy.system, IntegratorOptions(method="rk4")).run(
-        x0, mode, (0.0, 0.12), controller=lambda t, x, m: tau,
+        x0, mode, (0.0, 0.3), controller=lambda t, x, m: tau,
         schedule=ControlSchedule.zoh(1000))
     lifts = res.events_of("liftoff")
     assert lifts and lifts[0].name == "liftoff:F:floor" and lifts[0].mode_after == "R:floor"
@@ -274,3 +276,16 @@ def test_friction_check_stops_where_the_cone_margin_vanishes(view):
     f = contact_forces(cm, lam_v)[chain]
     assert abs(0.3 * f[1] - abs(f[0])) < 1e-6
     assert res.t_final == ev.t
+
+
+def test_a_pulling_contact_at_the_start_is_released_at_once(hy, view):
+    x0, mode = _standing(hy, view)
+    tau = _static_torques(hy.model, x0[:12], hy.contact_mode(mode))
+    tau = tau + np.array([3.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # large unbalanced torque
+    f = hy.normal_forces(x0, tau, mode)
+    pulling = [c for c, v in f.items() if v < 0]
+    assert pulling  # the scenario really starts with a pulling toe
+    res = Simulator(hy.system, IntegratorOptions(method="rk4")).run(
+        x0, mode, (0.0, 0.01), controller=lambda t, x, m: tau, schedule=ControlSchedule.zoh(1000))
+    first = res.events[0]
+    assert first.t == 0.0 and first.kind == "liftoff" and first.name.split(":")[1] in pulling
