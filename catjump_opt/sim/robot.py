@@ -28,7 +28,9 @@ M-orthogonal projection of ``dq`` onto ``J dq = 0`` with ``J = [J_b; J_v]``.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import casadi as ca
 import numpy as np
@@ -82,14 +84,14 @@ class RobotHybrid:
         The plant model (its ``params`` may differ from the controller's: model mismatch).
     system : HybridSystem
         Modes labelled by ``ContactMode.label``.
-    modes : dict
-        ``label -> ContactMode``.
+    modes : Mapping
+        ``label -> ContactMode`` (read-only).
     """
 
     model: RobotModel
     system: HybridSystem
-    modes: dict = field(repr=False)
-    _fn: dict = field(repr=False, compare=False)
+    modes: Mapping[str, ContactMode] = field(repr=False)
+    _fn: Mapping[str, dict] = field(repr=False, compare=False)
 
     @property
     def params(self) -> RobotParams:
@@ -290,7 +292,8 @@ def build_robot_hybrid(
         mode_objs.append(Mode(label, dyn, tuple(toe_guards(cm)),
                               project=proj if project else None))
     system = HybridSystem(tuple(mode_objs), nx=NX, nu=NU)
-    return RobotHybrid(model=model, system=system, modes=modes, _fn=fns)
+    return RobotHybrid(model=model, system=system, modes=MappingProxyType(modes),
+                       _fn=MappingProxyType(fns))
 
 
 def _world_impulses(cm: ContactMode, Lam_v: np.ndarray) -> np.ndarray:

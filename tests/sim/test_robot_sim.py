@@ -289,3 +289,33 @@ def test_a_pulling_contact_at_the_start_is_released_at_once(hy, view):
         x0, mode, (0.0, 0.01), controller=lambda t, x, m: tau, schedule=ControlSchedule.zoh(1000))
     first = res.events[0]
     assert first.t == 0.0 and first.kind == "liftoff" and first.name.split(":")[1] in pulling
+
+
+def test_disturbance_torques_are_seeded_bounded_and_applied(hy, view):
+    from catjump_opt.sim import PiecewiseConstantDisturbance, SmoothDisturbance
+
+    x0, mode = _standing(hy, view)
+    tau = _static_torques(hy.model, x0[:12], hy.contact_mode(mode))
+    idx = [3, 4, 5, 9, 10, 11]
+
+    def hold(t, x, m):
+        return tau + 5.0 * (x0[idx] - x[idx]) - 0.2 * x[[i + 12 for i in idx]]
+
+    sim = Simulator(hy.system, IntegratorOptions(method="rk4"))
+    sched = ControlSchedule.zoh(1000)
+
+    def run(dist):
+        return sim.run(x0, mode, (0.0, 0.1), hold, sched, disturbance=dist)
+
+    d1 = PiecewiseConstantDisturbance(nu=6, bound=0.05, period=0.01, seed=1, t_end=1.0)
+    a, b = run(d1), run(PiecewiseConstantDisturbance(nu=6, bound=0.05, period=0.01, seed=1,
+                                                     t_end=1.0))
+    c = run(PiecewiseConstantDisturbance(nu=6, bound=0.05, period=0.01, seed=2, t_end=1.0))
+    np.testing.assert_array_equal(a.x, b.x)  # reproducible
+    assert np.abs(a.x_final - c.x_final).max() > 1e-9  # the seed matters
+    assert np.abs(a.x_final - x0).max() > 1e-7  # the disturbance moves the robot
+    for t, xk, uk in zip(a.t[:-1], a.x[:-1], a.u[:-1], strict=True):
+        # recorded input = controller (sampled at the 1 kHz ticks) + disturbance
+        np.testing.assert_allclose(uk, hold(t, xk, mode) + d1(t), atol=1e-12)
+    s = run(SmoothDisturbance(nu=6, bound=0.05, f_max=20.0, seed=3))
+    assert s.events == () and max(max(hy.drift(x, mode)) for x in s.x) < 1e-8
