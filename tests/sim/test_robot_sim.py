@@ -319,3 +319,40 @@ def test_disturbance_torques_are_seeded_bounded_and_applied(hy, view):
         np.testing.assert_allclose(uk, hold(t, xk, mode) + d1(t), atol=1e-12)
     s = run(SmoothDisturbance(nu=6, bound=0.05, f_max=20.0, seed=3))
     assert s.events == () and max(max(hy.drift(x, mode)) for x in s.x) < 1e-8
+
+
+@pytest.mark.parametrize("surface", ["wall", "roof"])
+def test_touchdown_on_wall_and_roof_at_ballistic_time(hy, view, surface):
+    # a rigid posture translating without rotation: every point moves ballistically
+    env = hy.env
+    x0 = _state(view, CROUCH, np.zeros(9))
+    toes_x, toes_y = x0[[0, 6]], x0[[1, 7]]
+    g = UNDAMPED.g
+    if surface == "wall":
+        # toes 0.1 m right of the wall, below the roof top and well above the floor
+        x0[[0, 6]] += env.wall_x + 0.1 - toes_x.min()
+        x0[[1, 7]] += 0.3 - toes_y.max()
+        vx, vy = -1.0, 0.8
+        k = int(np.argmin(x0[[0, 6]]))
+        t_exp = (x0[[0, 6]][k] - env.wall_x) / -vx
+        assert 0.3 + vy * t_exp - 0.5 * g * t_exp**2 < env.roof_y  # still beside the wall
+    else:
+        # toes 0.1 m above the roof, left of the wall edge
+        x0[[0, 6]] += env.wall_x - 0.05 - toes_x.max()
+        x0[[1, 7]] += env.roof_y + 0.1 - toes_y.min()
+        vx, vy = -0.2, -0.3
+        k = int(np.argmin(x0[[1, 7]]))
+        h0 = x0[[1, 7]][k] - env.roof_y
+        t_exp = (vy + math.sqrt(vy**2 + 2 * g * h0)) / g
+    x0[[12, 18]] = vx
+    x0[[13, 19]] = vy
+    res = Simulator(hy.system, IntegratorOptions(method="rk4")).run(
+        x0, "flight", (0.0, t_exp + 0.001), schedule=ControlSchedule.zoh(1000))
+    chain = "FR"[k]
+    td = res.events_of("touchdown")[0]
+    assert td.name == f"touchdown:{chain}:block"
+    assert abs(td.t - t_exp) < 1e-6
+    assert td.mode_after == f"{chain}:{surface}"
+    n = np.array([1.0, 0.0]) if surface == "wall" else np.array([0.0, 1.0])
+    j = 0 if chain == "F" else 2
+    assert td.impulse[j: j + 2] @ n > 0  # the surface pushes
