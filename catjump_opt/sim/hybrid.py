@@ -59,7 +59,7 @@ class RunOptions:
         (e.g. the gap of a toe that has just lifted off) cannot fire until it has left zero by
         more than this on its untriggered side; prevents spurious zero-velocity re-contacts.
     max_state_norm : float
-        A state with a larger infinity norm counts as diverged.
+        A state with a larger Euclidean norm counts as diverged.
     """
 
     max_step: float | None = None
@@ -332,14 +332,15 @@ class Simulator:
 
     @staticmethod
     def _check_state(x: np.ndarray, t: float, mode: str, opts: RunOptions) -> None:
-        if float(np.abs(x).max(initial=0.0)) <= opts.max_state_norm:
-            return  # fast path: finite (NaN compares False) and bounded
+        if float(x @ x) <= opts.max_state_norm**2:
+            return  # fast path: finite (NaN compares False) and ||x||_2 bounded
         if not np.all(np.isfinite(x)):
             bad = np.flatnonzero(~np.isfinite(x)).tolist()
             raise SimulationError(f"non-finite state (components {bad}) at t={t:.9g} s "
                                   f"in mode {mode!r}")
-        if np.max(np.abs(x), initial=0.0) > opts.max_state_norm:
-            raise SimulationError(f"state diverged (|x|_inf={np.max(np.abs(x)):.3g} > "
+        if np.max(np.abs(x), initial=0.0) > opts.max_state_norm or \
+                float(x @ x) > opts.max_state_norm**2:
+            raise SimulationError(f"state diverged (|x|_2={math.sqrt(float(x @ x)):.3g} > "
                                   f"{opts.max_state_norm:.3g}) at t={t:.9g} s in mode {mode!r}")
 
     def _step(self, rt: _ModeRuntime, x: np.ndarray, u: np.ndarray, h: float, t: float,

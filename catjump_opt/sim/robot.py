@@ -19,8 +19,11 @@ Events (the paper's switching rule, section 2.2):
 * optionally (``friction_check=True``) a terminal slip guard on the friction-cone margin.
 
 Drift: after every step (inside the same CasADi call) the state is projected onto the
-constraints of the mode with :func:`catjump_opt.sim.projection.build_projection`: two
-M-metric Gauss-Newton steps on the positions onto ``C_b(q) = 0`` and, for each pinned toe,
+constraints of the mode (:func:`catjump_opt.sim.fast_dynamics.projection_sx`, or
+:func:`catjump_opt.sim.projection.build_projection` with ``dynamics="model"``):
+``n_projection_iter`` (default 1; the per-step drift is ~1e-12, so one quadratically
+convergent step reaches round-off) M-metric Gauss-Newton steps on the positions onto
+``C_b(q) = 0`` and, for each pinned toe,
 ``normal gap = 0`` with the tangential toe coordinate kept (``J_v`` selects the toe
 coordinates, so the tangential component of the correction is exactly zero), then the
 M-orthogonal projection of ``dq`` onto ``J dq = 0`` with ``J = [J_b; J_v]``.
@@ -216,6 +219,10 @@ def build_robot_hybrid(
     """
     if dynamics not in DYNAMICS:
         raise ConfigError("sim.dynamics", f"expected one of {DYNAMICS}, got {dynamics!r}")
+    if isinstance(n_projection_iter, bool) or not isinstance(n_projection_iter, int) \
+            or n_projection_iter < 0:
+        raise ConfigError("sim.n_projection_iter",
+                          f"expected an integer >= 0, got {n_projection_iter!r}")
     model = model or build_robot_model(params or RobotParams(), env or Environment())
     env = model.env
     modes = {m.label: m for m in all_contact_modes()}

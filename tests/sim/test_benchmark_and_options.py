@@ -60,3 +60,5 @@ def test_model_kkt_path_gives_the_same_touchdown():
     np.testing.assert_allclose(out["sx"].x_final, out["model"].x_final, atol=1e-8)
     with pytest.raises(ConfigError, match="sim.dynamics"):
         build_robot_hybrid(params, dynamics="explicit")
+    with pytest.raises(ConfigError, match="sim.n_projection_iter"):
+        build_robot_hybrid(params, n_projection_iter=-1)
