@@ -263,3 +263,22 @@ def test_fire_on_entry_guard_fires_at_start_only_when_flagged():
     assert eager.status == "terminal_event" and eager.t_final == 0.0
     lazy = simulate(sys_, start, "m", (0.0, 1.0), stop_guards=[Guard("pos", g, direction=-1)])
     assert lazy.status == "t_final"  # it never crosses downward
+
+
+def test_continuous_control_is_reevaluated_every_step_and_after_events():
+    calls = []
+
+    def ctrl(t, x, mode):
+        calls.append(t)
+        return np.zeros(1)
+
+    dt = 0.01
+    res = simulate(_ball(0.5), np.array([0.3, 0.0]), "flight", (0.0, 0.5), controller=ctrl,
+                   schedule=ControlSchedule.continuous(dt))
+    assert res.events  # it bounces
+    ev_times = [e.t for e in res.events]
+    for te in ev_times:
+        assert te in calls  # evaluated right after the event
+    # every other evaluation is one internal step after the previous evaluation
+    for a, b in zip(calls, calls[1:], strict=False):
+        assert b - a <= dt + 1e-12

@@ -356,3 +356,26 @@ def test_touchdown_on_wall_and_roof_at_ballistic_time(hy, view, surface):
     n = np.array([1.0, 0.0]) if surface == "wall" else np.array([0.0, 1.0])
     j = 0 if chain == "F" else 2
     assert td.impulse[j: j + 2] @ n > 0  # the surface pushes
+
+
+def test_projection_keeps_drift_at_round_off_where_raw_rk4_drifts():
+    from catjump_opt.sim.benchmark import MODE, standing_state, static_torques
+
+    idx = [3, 4, 5, 9, 10, 11]
+    worst = {}
+    for proj in (True, False):
+        hy_p = build_robot_hybrid(project=proj)
+        x0 = standing_state(hy_p)
+        tau0 = static_torques(hy_p, x0)
+        ref = x0[idx] + 0.3 * np.array([1, -1, 1, -1, 1, -1])
+
+        def pd(t, x, m, tau0=tau0, ref=ref):
+            return tau0 + 5.0 * (ref - x[idx]) - 0.2 * x[[i + 12 for i in idx]]
+
+        r = Simulator(hy_p.system, IntegratorOptions(method="rk4")).run(
+            x0, MODE, (0.0, 1.0), pd, ControlSchedule.zoh(1000))
+        assert r.events == ()
+        assert np.abs(r.x[-1, idx] - x0[idx]).max() > 0.2  # the joints really move
+        worst[proj] = max(max(hy_p.drift(x, m)) for x, m in zip(r.x, r.mode, strict=True))
+    assert worst[True] < 1e-12
+    assert worst[False] > 1e-9  # RK4 at 1 ms alone violates the constraints measurably
