@@ -76,15 +76,23 @@ def _initial_posture(cfg: ProblemConfig, minimal: CoordinateView) -> tuple[np.nd
     return select_initial_posture_for(cfg, minimal, select_initial_posture)
 
 
+#: The crouch is selected inside the joint limits shrunk by this margin [rad]: the measure
+#: alone drives every joint onto its limit, a posture the push-off cannot start from.
+POSTURE_LIMIT_MARGIN = 0.4
+
+
 def select_initial_posture_for(cfg, minimal, select):
-    """Run the manipulability-based posture selection and place it at ``rear_toe_x``."""
+    """Run the manipulability-based posture selection with the rear toe at ``rear_toe_x``.
+
+    The selection works inside the joint limits shrunk by :data:`POSTURE_LIMIT_MARGIN`.
+    """
+    m = POSTURE_LIMIT_MARGIN
+    jl = np.array([[cfg.joint_limits[c][0][j] + m, cfg.joint_limits[c][1][j] - m]
+                   for c in ("F", "R") for j in range(3)])
     res = select(cfg.robot, cfg.env, direction=np.asarray(cfg.initial["direction"]),
-                 tau_max=cfg.tau_max, joint_limits=cfg.joint_limits)
+                 tau_max=cfg.tau_max, joint_limits=jl, x_rear=cfg.initial["rear_toe_x"])
     q = np.asarray(res.q, dtype=float).copy()
-    shift = cfg.initial["rear_toe_x"] - q[6]
-    q[0] += shift
-    q[6] += shift
-    return q, f"manipulability (measure {float(res.measure):.4g})"
+    return q, f"manipulability (measure {float(res.measure.value):.4g})"
 
 
 def _anchor_bounds(cfg: ProblemConfig, pm: PhaseModel, first: bool, q0: np.ndarray):

@@ -1,0 +1,43 @@
+"""Map a collocation solution (per-phase views) to the robot's redundant coordinates."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from catjump_opt.io import robot_segment
+from catjump_opt.jump.problem import JumpProblem
+from catjump_opt.trajectory import Trajectory
+
+
+def robot_trajectory(problem: JumpProblem, view_traj: Trajectory) -> Trajectory:
+    """Redundant-coordinate trajectory (``catjump_opt.io`` layout) from a solution.
+
+    ``view_traj`` has one segment per phase in the phase's own view coordinates
+    (``x = [q_v, dq_v]``, ``u = tau``, ``z = ddq_v``), e.g. ``SolveResult.dense(n)``.
+    Toe forces are evaluated from the stance phases' Newton law; they are zero in flight.
+    """
+    segs = []
+    for pm in problem.phases:
+        seg = view_traj.segment(pm.name)
+        view = pm.view
+        n = view.n
+        p = np.array([seg.params[k] for k in ("X", "Y")]) if view.pinned else np.zeros(0)
+        force_fn = pm.toe_force()
+        N = seg.t.size
+        Q, DQ, DDQ, F = (np.zeros((N, 12)), np.zeros((N, 12)), np.zeros((N, 12)),
+                         np.zeros((N, 4)))
+        for i in range(N):
+            qv, dqv, ddqv = seg.x[i, :n], seg.x[i, n:], seg.z[i, :n]
+            Q[i], DQ[i], DDQ[i] = view.state_to_redundant(qv, dqv, ddqv, p)
+            if force_fn is not None:
+                f = np.array(force_fn(qv, dqv, ddqv, p)).ravel()
+                o = 0 if view.pinned == "F" else 2
+                F[i, o : o + 2] = f
+        params = {k: float(v) for k, v in seg.params.items()}
+        segs.append(robot_segment(pm.name, seg.t, Q, DQ, DDQ, seg.u, F, seg.knot, params))
+    return Trajectory(tuple(segs))
+
+
+def contacts_of(problem: JumpProblem) -> dict[str, tuple[str | None, str | None]]:
+    """Phase name -> (surface of the fore toe, surface of the rear toe)."""
+    return {pm.name: (pm.mode.F, pm.mode.R) for pm in problem.phases}

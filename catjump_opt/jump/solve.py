@@ -1,0 +1,171 @@
+"""Solve a jump problem, export the run folder, reload runs for warm starts."""
+
+from __future__ import annotations
+
+import pickle
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from catjump_opt import __version__
+from catjump_opt.config import ProblemConfig
+from catjump_opt.errors import CatjumpError
+from catjump_opt.io import write_json, write_trajectory_csv
+from catjump_opt.jump.export import contacts_of, robot_trajectory
+from catjump_opt.jump.guess import initial_guess
+from catjump_opt.jump.problem import JumpProblem, build_jump_problem
+from catjump_opt.ocp.guess import Guess, from_result
+from catjump_opt.ocp.solve import SolveResult, solve
+from catjump_opt.ocp.transcription import HermiteSimpson, Radau
+from catjump_opt.trajectory import Trajectory
+
+#: Ipopt options used unless the config's ``[solver.ipopt]`` overrides them.
+DEFAULT_IPOPT = {"max_iter": 1000, "print_level": 0, "tol": 1e-8}
+#: Interpolated rows per collocation interval in the exported CSV.
+DENSE_PER_INTERVAL = 4
+
+
+@dataclass(frozen=True)
+class JumpSolution:
+    """A solved (or failed) jump.
+
+    Attributes
+    ----------
+    problem : JumpProblem
+    result : SolveResult
+        The generic solver result (status, iterations, timings, worst violation, multipliers).
+    trajectory : Trajectory
+        The motion in redundant coordinates (``catjump_opt.io`` layout), knot and interpolated
+        rows.
+    setup_time_s : float
+        Model, posture selection, guess and problem construction before the NLP [s].
+    """
+
+    problem: JumpProblem
+    result: SolveResult
+    trajectory: Trajectory
+    setup_time_s: float
+
+    @property
+    def success(self) -> bool:
+        return self.result.success
+
+    def phase_times(self) -> list[dict[str, Any]]:
+        out = []
+        for pm, seg in zip(self.problem.phases, self.trajectory.segments, strict=True):
+            out.append({"name": pm.name, "contact": pm.config.contact,
+                        "t_start": seg.t0, "t_end": seg.tf, "duration": seg.tf - seg.t0,
+                        "anchor": ([seg.params["X"], seg.params["Y"]]
+                                   if "X" in seg.params else None)})
+        return out
+
+    def impacts(self) -> list[dict[str, Any]]:
+        out = []
+        times = {p["name"]: p["t_start"] for p in self.phase_times()}
+        for link in self.problem.spec.links:
+            w = self.result.w.get(link.name)
+            if w is None or len(w) == 0:
+                continue
+            pm = self.problem.phase(link.after)
+            out.append({"link": link.name, "phase": link.after, "toe": pm.view.pinned,
+                        "surface": pm.config.surface, "t": times[link.after],
+                        "impulse": [float(w[0]), float(w[1])]})
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """The content of ``solution.json``."""
+        cfg = self.problem.config
+        r = self.result
+        v = r.max_violation
+        return {
+            "catjump_opt_version": __version__,
+            "config": cfg.raw,
+            "parameters": cfg.robot.to_dict(),
+            "environment": cfg.env.to_dict(),
+            "limits": {"tau_max": cfg.tau_max,
+                       "joint_min": {c: list(cfg.joint_limits[c][0]) for c in ("F", "R")},
+                       "joint_max": {c: list(cfg.joint_limits[c][1]) for c in ("F", "R")}},
+            "objective": {"kind": cfg.objective, "weights": dict(cfg.weights)},
+            "transcription": {"method": cfg.transcription, "degree": cfg.degree},
+            "initial_posture": {"q": self.problem.q0.tolist(),
+                                "source": self.problem.posture_source},
+            "phases": self.phase_times(),
+            "impacts": self.impacts(),
+            "solver": {
+                "status": r.status, "success": bool(r.success), "iterations": r.iterations,
+                "solve_time_s": r.solve_time_s, "build_time_s": r.build_time_s,
+                "setup_time_s": self.setup_time_s,
+                "eval_time_s": r.eval_time_s, "ipopt_time_s": r.ipopt_time_s,
+                "objective": r.objective,
+                "max_violation": {"value": v.value, "phase": v.phase, "node": v.node,
+                                  "constraint": v.constraint, "component": v.component},
+            },
+        }
+
+
+def transcription_of(cfg: ProblemConfig):
+    return Radau(cfg.degree) if cfg.transcription == "radau" else HermiteSimpson()
+
+
+def solve_jump(cfg: ProblemConfig, warm_start: Guess | None = None, progress=None,
+               ipopt: dict | None = None) -> JumpSolution:
+    """Build and solve the jump of ``cfg``; never raises for a solver failure.
+
+    Parameters
+    ----------
+    cfg : ProblemConfig
+    warm_start : Guess, optional
+        E.g. :func:`load_warm_start` of a previous run; default the cold-start guess.
+    progress : callable, optional
+        Per-iteration callback ``(iteration, objective, inf_pr, inf_du, elapsed_s)``.
+    ipopt : dict, optional
+        Extra Ipopt options (override the config's).
+    """
+    t0 = time.perf_counter()
+    problem = build_jump_problem(cfg)
+    guess = warm_start if warm_start is not None else initial_guess(problem)
+    setup = time.perf_counter() - t0
+    options = dict(DEFAULT_IPOPT)
+    options.update(cfg.ipopt)
+    options.update(ipopt or {})
+    result = solve(problem.spec, transcription_of(cfg), guess=guess, options=options,
+                   progress=progress)
+    traj = robot_trajectory(problem, result.dense(DENSE_PER_INTERVAL))
+    return JumpSolution(problem, result, traj, setup)
+
+
+def write_run(sol: JumpSolution, out: str | Path, plots: bool = True) -> Path:
+    """Write ``trajectory.csv``, ``solution.json``, ``warm_start.pkl`` and ``summary.png``.
+
+    Written whether or not the solve succeeded (``solver.success`` says which).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_trajectory_csv(out / "trajectory.csv", sol.trajectory, contacts_of(sol.problem))
+    write_json(out / "solution.json", sol.to_dict())
+    with (out / "warm_start.pkl").open("wb") as fh:
+        pickle.dump(from_result(sol.result), fh)
+    if plots:
+        from catjump_opt.plots.summary import summary_figure
+
+        summary_figure(out / "trajectory.csv", out / "solution.json", out / "summary.png")
+    return out
+
+
+def load_warm_start(run_dir: str | Path) -> Guess:
+    """The warm-start guess saved by :func:`write_run` in ``run_dir``.
+
+    Re-gridded automatically by the solver when the new mesh differs.  (The file is a
+    pickle: only load run folders you trust.)
+    """
+    path = Path(run_dir) / "warm_start.pkl"
+    if not path.exists():
+        raise CatjumpError(f"{run_dir}: no warm_start.pkl (not a catjump run folder?)")
+    with path.open("rb") as fh:
+        guess = pickle.load(fh)
+    if not isinstance(guess, Guess):
+        raise CatjumpError(f"{path}: not a catjump warm start")
+    return guess
+
+
