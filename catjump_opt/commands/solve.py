@@ -1,0 +1,49 @@
+"""``catjump solve CONFIG --out DIR``: optimise a jump and write the run folder."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+
+def register(sub) -> None:
+    p = sub.add_parser("solve", help="optimise the motion of a problem config",
+                       description="Solve a jump problem (TOML config) with direct collocation "
+                                   "and Ipopt; write trajectory.csv, solution.json, summary.png.")
+    p.add_argument("config", help="problem config (TOML), e.g. problems/wall_roof_jump.toml")
+    p.add_argument("--out", required=True, help="output run folder")
+    p.add_argument("--warm-start", metavar="RUN_DIR", help="start from a previous run's solution")
+    p.add_argument("--no-plots", action="store_true", help="skip summary.png")
+    p.add_argument("--quiet", action="store_true", help="no per-iteration progress")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from catjump_opt.config import load_config
+    from catjump_opt.jump.solve import load_warm_start, solve_jump, write_run
+    from catjump_opt.ocp.solve import print_progress
+
+    cfg = load_config(args.config)
+    warm = load_warm_start(args.warm_start) if args.warm_start else None
+    progress = None if args.quiet else print_progress(stream=sys.stdout, every=5)
+    print(f"catjump solve {args.config}: {len(cfg.phases)} phases "
+          f"({' -> '.join(p.contact for p in cfg.phases)}), {cfg.transcription}")
+    sol = solve_jump(cfg, warm_start=warm, progress=progress)
+    out = write_run(sol, Path(args.out), plots=not args.no_plots)
+    r = sol.result
+    v = r.max_violation
+    print(f"status: {r.status}  success: {r.success}")
+    print(f"iterations: {r.iterations}  objective: {r.objective:.6g}  "
+          f"solve: {r.solve_time_s:.2f} s (build {r.build_time_s:.2f} s, "
+          f"setup {sol.setup_time_s:.2f} s)")
+    print(f"worst violation: {v.value:.2e} in {v.phase}, node {v.node}, "
+          f"{v.constraint} [{v.component}]")
+    for ph in sol.phase_times():
+        print(f"  {ph['name']:<10} {ph['contact']:<8} {ph['t_start']:.3f} -> "
+              f"{ph['t_end']:.3f} s")
+    print(f"wrote {out}/trajectory.csv, solution.json" + ("" if args.no_plots
+                                                          else ", summary.png"))
+    if not r.success:
+        print("catjump solve: the solve FAILED (files written, marked success: false)",
+              file=sys.stderr)
+    return 0 if r.success else 1

@@ -1,0 +1,148 @@
+"""End-to-end: solve the paper's wall-and-roof jump from its config and audit the files.
+
+The trajectory is verified with references that share no code with the solver: pinocchio's
+mass matrix and bias forces, the body constraint written with numpy and differentiated by
+finite differences, and momentum balance at the impacts.
+"""
+
+from __future__ import annotations
+
+import csv
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from reference import body_jacobian, pinocchio_chain, pinocchio_terms
+
+from catjump_opt.check import check_run
+from catjump_opt.cli import main
+from catjump_opt.io import CSV_COLUMNS, read_json, read_trajectory_csv
+
+ROOT = Path(__file__).resolve().parents[2]
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("jump") / "run"
+    code = main(["solve", str(ROOT / "problems/wall_roof_jump.toml"), "--out", str(out),
+                 "--quiet"])
+    return out, code
+
+
+def test_solve_succeeds_and_writes_the_files(run):
+    out, code = run
+    assert code == 0
+    for f in ("trajectory.csv", "solution.json", "summary.png"):
+        assert (out / f).exists(), f
+    sol = read_json(out / "solution.json")
+    assert sol["solver"]["success"] is True
+    assert sol["solver"]["status"] == "Solve_Succeeded"
+    assert sol["solver"]["max_violation"]["value"] < 1e-6
+    assert [p["contact"] for p in sol["phases"]] == ["R:floor", "flight", "R:wall", "flight",
+                                                      "F:roof"]
+    for key in ("m", "l", "a", "J", "V", "g"):
+        assert key in sol["parameters"]
+    assert set(sol["environment"]) >= {"wall_x", "roof_y", "floor_y", "mu"}
+    assert sol["limits"]["tau_max"] == 10.0
+    assert len(sol["impacts"]) == 2
+
+
+def test_csv_contract(run):
+    out, _ = run
+    with (out / "trajectory.csv").open() as fh:
+        header = next(csv.reader(fh))
+    assert tuple(header[: len(CSV_COLUMNS)]) == CSV_COLUMNS
+    tab = read_trajectory_csv(out / "trajectory.csv")
+    t = tab["t"]
+    assert np.all(np.diff(t) >= 0)
+    assert set(np.unique(tab["knot"])) == {0.0, 1.0}
+    # at every impact the same t appears twice, with different velocities
+    sol = read_json(out / "solution.json")
+    for imp in sol["impacts"]:
+        rows = np.nonzero(np.abs(t - imp["t"]) < 1e-12)[0]
+        assert len(rows) == 2
+        assert tab.phase[rows[0]] != tab.phase[rows[1]]
+    # the landing toe is on the roof beyond the edge
+    land = [i for i, p in enumerate(tab.phase) if p == "land"]
+    assert np.allclose(tab["y_F"][land], 0.5, atol=1e-9)
+    assert np.all(tab["x_F"][land] <= -0.4)
+    assert all(tab.contact_F[i] == "roof" and tab.contact_R[i] == "" for i in land)
+
+
+def test_equations_of_motion_hold_by_pinocchio(run):
+    out, _ = run
+    sol = read_json(out / "solution.json")
+    p = sol["parameters"]
+    models = [pinocchio_chain(p["m"], p["l"], p["a"], p["J"], p["g"])] * 2
+    tab = read_trajectory_csv(out / "trajectory.csv")
+    names = [c for c in CSV_COLUMNS[4:16]]
+    Q = tab.matrix(names)
+    DQ = tab.matrix([f"d_{n}" for n in names])
+    DDQ = tab.matrix([f"dd_{n}" for n in names])
+    TAU = tab.matrix(["tau_F2", "tau_F3", "tau_F4", "tau_R2", "tau_R3", "tau_R4"])
+    F = tab.matrix(["f_F_x", "f_F_y", "f_R_x", "f_R_y"])
+    V = np.asarray(p["V"])
+    worst = 0.0
+    for i in np.nonzero(tab["knot"] > 0.5)[0]:
+        M, h = pinocchio_terms(models, Q[i], DQ[i])
+        gen = np.zeros(12)
+        gen[[3, 4, 5, 9, 10, 11]] = TAU[i]
+        fric = np.zeros(12)
+        for k, c in enumerate((tab.contact_F[i], tab.contact_R[i])):
+            o = 6 * k
+            fric[o + 3 : o + 6] = -V[1:] * DQ[i, o + 3 : o + 6]
+            if c:
+                fric[o + 2] = -V[0] * DQ[i, o + 2]
+                gen[o : o + 2] += F[i, 2 * k : 2 * k + 2]  # the toe force acts on (x_c, y_c)
+        r = M @ DDQ[i] + h - gen - fric
+        Jb = body_jacobian(Q[i], p["l"], p["l"])
+        lam_b = np.linalg.lstsq(Jb.T, -r, rcond=None)[0]
+        worst = max(worst, np.abs(r + Jb.T @ lam_b).max())
+    assert worst < 1e-5
+
+
+def test_catjump_check_passes_and_catches_corruption(run, tmp_path, capsys):
+    out, _ = run
+    rep = check_run(out)
+    assert rep.passed, rep.format()
+    assert main(["check", str(out)]) == 0
+    bad = tmp_path / "bad"
+    shutil.copytree(out, bad)
+    rows = list(csv.reader((bad / "trajectory.csv").open()))
+    k = rows[0].index("tau_R3")
+    knot_rows = [i for i in range(1, len(rows)) if rows[i][3] == "1"]
+    rows[knot_rows[3]][k] = str(float(rows[knot_rows[3]][k]) + 0.01)
+    with (bad / "trajectory.csv").open("w", newline="") as fh:
+        csv.writer(fh).writerows(rows)
+    rep = check_run(bad)
+    assert not rep.items["equations_of_motion"].passed
+    assert main(["check", str(bad)]) == 1
+    assert "FAIL" in capsys.readouterr().out
+
+
+def test_warm_start_after_raising_the_roof(run, tmp_path):
+    out, _ = run
+    cfg_text = (ROOT / "problems/wall_roof_jump.toml").read_text().replace(
+        "roof_y = 0.5", "roof_y = 0.52")
+    cfg = tmp_path / "higher.toml"
+    cfg.write_text(cfg_text)
+    out2 = tmp_path / "warm"
+    assert main(["solve", str(cfg), "--out", str(out2), "--warm-start", str(out), "--quiet",
+                 "--no-plots"]) == 0
+    cold = read_json(out / "solution.json")["solver"]["iterations"]
+    warm = read_json(out2 / "solution.json")["solver"]
+    assert warm["success"]
+    assert warm["iterations"] < cold / 2
+    tab = read_trajectory_csv(out2 / "trajectory.csv")
+    land = [i for i, p in enumerate(tab.phase) if p == "land"]
+    assert np.allclose(tab["y_F"][land], 0.52, atol=1e-9)
+    assert check_run(out2).passed
+
+
+def test_vertical_jump(tmp_path):
+    out = tmp_path / "vertical"
+    assert main(["solve", str(ROOT / "problems/vertical_jump.toml"), "--out", str(out),
+                 "--quiet", "--no-plots"]) == 0
+    assert check_run(out).passed

@@ -1,0 +1,92 @@
+"""Problem configs: the shipped ones load; bad ones are refused naming the key path."""
+
+import copy
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from catjump_opt.config import load_config, parse_config
+from catjump_opt.errors import ConfigError
+
+PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
+
+
+@pytest.mark.parametrize("name", ["wall_roof_jump", "vertical_jump", "roof_direct"])
+def test_shipped_configs_load(name):
+    cfg = load_config(PROBLEMS / f"{name}.toml")
+    assert cfg.phases[0].contact == "R:floor"
+    assert not cfg.phases[-1].is_flight
+
+
+def test_wall_roof_sequence_is_the_papers():
+    cfg = load_config(PROBLEMS / "wall_roof_jump.toml")
+    assert [p.contact for p in cfg.phases] == ["R:floor", "flight", "R:wall", "flight", "F:roof"]
+    assert cfg.env.wall_x == -0.4 and cfg.env.roof_y == 0.5
+    assert cfg.tau_max == 10.0
+
+
+@pytest.fixture()
+def base():
+    return tomllib.loads((PROBLEMS / "wall_roof_jump.toml").read_text())
+
+
+def _expect(cfg, path):
+    with pytest.raises(ConfigError) as e:
+        parse_config(cfg)
+    assert e.value.path == path, str(e.value)
+
+
+def test_unknown_top_level_key(base):
+    base["solverz"] = {}
+    _expect(base, "solverz")
+
+
+def test_min_above_max(base):
+    base["phases"][2]["duration"]["min"] = 0.9
+    _expect(base, "phases[2].duration.max")
+
+
+def test_wrong_type(base):
+    base["limits"]["tau_max"] = "ten"
+    _expect(base, "limits.tau_max")
+
+
+def test_unknown_surface(base):
+    base["phases"][2]["contact"] = "R:ceiling"
+    _expect(base, "phases[2].contact")
+
+
+def test_impossible_sequence_two_flights(base):
+    base["phases"].insert(2, copy.deepcopy(base["phases"][1]))
+    base["phases"][2]["name"] = "flight1b"
+    _expect(base, "phases[2].contact")
+
+
+def test_must_start_on_floor(base):
+    base["phases"][0]["contact"] = "R:wall"
+    _expect(base, "phases[0].contact")
+
+
+def test_duplicate_phase_names(base):
+    base["phases"][3]["name"] = "flight1"
+    _expect(base, "phases[3].name")
+
+
+def test_unknown_phase_key(base):
+    base["phases"][1]["colour"] = "red"
+    _expect(base, "phases[1].colour")
+
+
+def test_bad_robot_value_inside_config(base):
+    base["robot"]["m"][2] = 0.0
+    _expect(base, "robot.m[2]")
+
+
+def test_missing_file_and_bad_toml(tmp_path):
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_config(tmp_path / "nope.toml")
+    p = tmp_path / "bad.toml"
+    p.write_text("[problem\nname=")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(p)
