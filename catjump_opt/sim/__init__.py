@@ -3,7 +3,7 @@
 Core modules never import matplotlib.
 """
 
-from catjump_opt.sim.control import Controller, ControlSchedule, zero_controller
+from catjump_opt.sim.control import CompiledController, Controller, ControlSchedule, zero_controller
 from catjump_opt.sim.disturbance import (
     NoDisturbance,
     PiecewiseConstantDisturbance,
@@ -15,6 +15,7 @@ from catjump_opt.sim.result import SimEvent, SimResult
 from catjump_opt.sim.system import Guard, HybridSystem, Mode, Reset
 
 __all__ = [
+    "CompiledController",
     "ControlSchedule",
     "Controller",
     "Guard",

@@ -10,12 +10,13 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from catjump_opt.model.coordinates import build_view
 from catjump_opt.params import RobotParams
-from catjump_opt.sim.control import ControlSchedule
-from catjump_opt.sim.hybrid import Simulator
+from catjump_opt.sim.control import CompiledController, ControlSchedule
+from catjump_opt.sim.hybrid import RunOptions, Simulator
 from catjump_opt.sim.integrators import IntegratorOptions
 from catjump_opt.sim.robot import RobotHybrid, build_robot_hybrid
 
@@ -34,6 +35,8 @@ class SpeedReport:
         Integrator.
     jit : bool
         Whether the step Function was JIT-compiled.
+    compiled : bool
+        Whether the controller was a CasADi Function (batched periods).
     duration : float
         Simulated time [s].
     wall_time : float
@@ -52,6 +55,7 @@ class SpeedReport:
 
     method: str
     jit: bool
+    compiled: bool
     duration: float
     wall_time: float
     build_time: float
@@ -83,10 +87,13 @@ def static_torques(hy: RobotHybrid, x: np.ndarray, mode: str = MODE) -> np.ndarr
 def robot_speed_benchmark(duration: float = 1.0, rate_hz: float = 1000.0,
                           method: str = "rk4", jit: bool = True,
                           params: RobotParams | None = None,
-                          jit_dir: str | None = None) -> SpeedReport:
+                          jit_dir: str | None = None, compiled: bool = False,
+                          batch: int = 100) -> SpeedReport:
     """Run the PD-in-the-loop scenario and time it (see module docstring).
 
     ``jit_dir``: parent folder of the JIT build folders (default: the system temp folder).
+    ``compiled=True`` gives the same PD as a :class:`CompiledController`, so the simulator
+    integrates ``batch`` periods per call.
     """
     hy = build_robot_hybrid(params or RobotParams())
     x0 = standing_state(hy)
@@ -97,12 +104,23 @@ def robot_speed_benchmark(duration: float = 1.0, rate_hz: float = 1000.0,
     def pd(t: float, x: np.ndarray, mode: str) -> np.ndarray:
         return tau0 + 5.0 * (ref - x[idx]) - 0.2 * x[[i + 12 for i in idx]]
 
+    controller = pd
+    if compiled:
+        t_s = ca.SX.sym("t")
+        x_s = ca.SX.sym("x", 24)
+        u_s = (ca.DM(tau0) + 5.0 * (ca.DM(ref) - x_s[idx])
+               - 0.2 * x_s[[i + 12 for i in idx]])
+        controller = CompiledController(ca.Function("pd", [t_s, x_s], [u_s]))
     sim = Simulator(hy.system, IntegratorOptions(method=method, jit=jit, jit_dir=jit_dir))
     schedule = ControlSchedule.zoh(rate_hz)
+    opts = RunOptions(batch=batch)
     t0 = time.perf_counter()
     sim.runtime(MODE)
+    if compiled:  # build the batch Functions (one per batch length used) outside the timed run
+        sim.run(x0, MODE, (0.0, duration), controller, schedule, options=opts)
     build = time.perf_counter() - t0
-    res = sim.run(x0, MODE, (0.0, duration), pd, schedule)
+    res = sim.run(x0, MODE, (0.0, duration), controller, schedule, options=opts)
     drift = max(max(hy.drift(x, m)) for x, m in zip(res.x, res.mode, strict=True))
-    return SpeedReport(method, jit, duration, res.wall_time, build, res.realtime_factor,
+    return SpeedReport(method, jit, compiled, duration, res.wall_time, build,
+                       res.realtime_factor,
                        res.n_steps, len(res.events), drift)

@@ -14,9 +14,11 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from catjump_opt.errors import ConfigError
+from catjump_opt.sim.integrators import FastCall
 
 #: A controller: ``(t [s], x (nx,), mode label) -> u (nu,)``.
 Controller = Callable[[float, np.ndarray, str], np.ndarray]
@@ -52,9 +54,42 @@ class ControlSchedule:
         return cls("zoh", 1.0 / float(rate_hz))
 
     @classmethod
-    def continuous(cls, dt: float = 1e-4) -> ControlSchedule:
+    def continuous(cls, dt: float = 1e-3) -> ControlSchedule:
         """Re-evaluation at every internal step of ``dt`` [s]."""
         return cls("continuous", float(dt))
+
+
+class CompiledController:
+    """A mode-independent controller given as a CasADi Function ``(t (1), x (nx)) -> u (nu)``.
+
+    It is callable like any controller, and it lets the simulator integrate many ZOH periods
+    in one CasADi call (``RunOptions.batch``): the controller, the integration step, the
+    projection and the guards of ``batch`` periods are evaluated in one ``mapaccum`` loop, and
+    the engine falls back to single steps around an event.
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        ``(t, x) -> u``; only the first output is used.
+    """
+
+    def __init__(self, fn: ca.Function):
+        if not isinstance(fn, ca.Function) or fn.n_in() != 2 or fn.n_out() < 1:
+            raise ConfigError("controller", "CompiledController needs a casadi.Function "
+                              "(t, x) -> u")
+        if fn.numel_in(0) != 1:
+            raise ConfigError("controller", "the first input of the Function must be t (1)")
+        self.fn = fn
+        self.nx = fn.numel_in(1)
+        self.nu = fn.numel_out(0)
+        t = ca.MX.sym("t")
+        x = ca.MX.sym("x", self.nx)
+        u = fn.call([t, ca.reshape(x, fn.size_in(1))])[0]
+        self.dense = ca.Function(f"{fn.name()}_dense", [t, x], [ca.densify(ca.vec(u))])
+        self._fast = FastCall(self.dense)
+
+    def __call__(self, t: float, x: np.ndarray, mode: str) -> np.ndarray:
+        return self._fast(t, x)[0]
 
 
 def zero_controller(nu: int) -> Controller:

@@ -31,7 +31,12 @@ import casadi as ca
 import numpy as np
 
 from catjump_opt.errors import ConfigError, SimulationError
-from catjump_opt.sim.control import Controller, ControlSchedule, zero_controller
+from catjump_opt.sim.control import (
+    CompiledController,
+    Controller,
+    ControlSchedule,
+    zero_controller,
+)
 from catjump_opt.sim.disturbance import NoDisturbance
 from catjump_opt.sim.events import crossed_any, locate_root
 from catjump_opt.sim.integrators import IntegratorOptions, Stepper, stack_guards
@@ -54,6 +59,12 @@ class RunOptions:
         Width of the final event bracket [s].
     max_events : int
         Refuse (Zeno) runs with more events than this.
+    batch : int
+        With a :class:`~catjump_opt.sim.control.CompiledController` and a ZOH schedule, integrate
+        up to this many control periods per CasADi call (0 disables).  The result is the same
+        as period-by-period stepping: the batch is scanned for the first period with a guard
+        crossing (or a bad state) and that period is redone by the ordinary path.  Not used
+        with ``stop_when`` callables or when a disturbance switches between control samples.
     guard_zero_tol : float
         Re-arming hysteresis: a guard whose value is within this of zero when a mode is entered
         (e.g. the gap of a toe that has just lifted off) cannot fire until it has left zero by
@@ -67,6 +78,7 @@ class RunOptions:
     max_events: int = 10000
     max_state_norm: float = 1e8
     guard_zero_tol: float = 1e-10
+    batch: int = 100
 
     def __post_init__(self) -> None:
         if self.max_step is not None and not (self.max_step > 0 and math.isfinite(self.max_step)):
@@ -77,6 +89,8 @@ class RunOptions:
             raise ConfigError("sim.max_events", "must be >= 1")
         if not self.max_state_norm > 0:
             raise ConfigError("sim.max_state_norm", "must be > 0")
+        if isinstance(self.batch, bool) or not isinstance(self.batch, int) or self.batch < 0:
+            raise ConfigError("sim.batch", f"must be an integer >= 0, got {self.batch!r}")
 
 
 class _ModeRuntime:
@@ -195,6 +209,12 @@ class Simulator:
             max_step = min(max_step, schedule.period)
         breaks = np.asarray(disturbance.breakpoints(t0, tf), dtype=float)
         disturbed = not isinstance(disturbance, NoDisturbance)
+        period = schedule.period
+        on_grid = breaks.size == 0 or bool(np.all(np.abs(
+            (breaks - t0) / period - np.round((breaks - t0) / period)) < 1e-9))
+        use_batch = (opts.batch > 1 and isinstance(controller, CompiledController)
+                     and schedule.kind == "zoh" and max_step >= period * (1 - 1e-12)
+                     and not stop_when and on_grid)
 
         ts: list[float] = []
         xs: list[np.ndarray] = []
@@ -233,7 +253,43 @@ class Simulator:
         status, message = "t_final", "reached the final time"
         n_steps = n_calls = 0
         span_eps = 1e-12 * max(1.0, abs(tf))
+        no_batch_at = math.nan  # start of a period the batch found an event in
         while t < tf - span_eps:
+            if (use_batch and armed is not None and g_prev is not None and t != no_batch_at
+                    and t >= t0 + k_tick * period - span_eps
+                    and math.floor((tf - t) / period + 1e-9) >= 2):
+                K = min(opts.batch, math.floor((tf - t) / period + 1e-9))
+                D = (np.array([disturbance(t + k * period) for k in range(K)]).T
+                     if disturbed else np.zeros((nu, K)))
+                ng = rt.stepper.n_guards
+                try:
+                    Z, U, G0, G1 = rt.stepper.batch(controller.dense, K)(
+                        np.r_[x, t], period, D.ravel(order="F"))
+                    Z, U = Z.reshape(K, nx + 1), U.reshape(K, nu)
+                    G0, G1 = G0.reshape(K, ng), G1.reshape(K, ng)
+                    k_ok = _scan_batch(Z, G0, G1, g_prev, armed, rt.directions, opts)
+                except RuntimeError:  # redo period by period, which reports t and mode
+                    k_ok = 0
+                n_calls += 1
+                if k_ok < K:
+                    no_batch_at = t0 + (k_tick + k_ok) * period  # redo that period singly
+                if k_ok > 0:
+                    fill_inputs(U[0])
+                    for k in range(k_ok):
+                        ts.append(t0 + (k_tick + k + 1) * period)
+                        xs.append(Z[k, :nx].copy())
+                        us.append(U[k + 1] if k + 1 < k_ok else None)
+                        ms.append(rt.mode.name)
+                    x = Z[k_ok - 1, :nx].copy()
+                    t = ts[-1]
+                    g_prev = G1[k_ok - 1].copy()
+                    armed = armed | np.logical_or.reduce(
+                        _armed(G1[:k_ok].T, rt.directions[:, None], opts.guard_zero_tol),
+                        axis=1)
+                    u_ctrl = U[k_ok - 1] - D[:, k_ok - 1]
+                    k_tick += k_ok
+                    n_steps += k_ok
+                    continue
             if schedule.kind == "continuous" and not fresh:
                 u_ctrl = control(t, x, rt.mode.name)
             elif schedule.kind == "zoh" and t >= t0 + k_tick * schedule.period - span_eps:
@@ -398,6 +454,36 @@ class Simulator:
             raise SimulationError(f"event location failed at t={t:.9g} s in mode "
                                   f"{rt.mode.name!r}")
         return best_s, best_i, n_total
+
+
+def _crossed_mask(g0: np.ndarray, g1: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """Vectorised :func:`~catjump_opt.sim.events.crossed` (broadcasting)."""
+    down = (g0 > 0.0) & (g1 <= 0.0)
+    up = (g0 < 0.0) & (g1 >= 0.0)
+    return np.where(directions < 0, down, np.where(directions > 0, up, down | up))
+
+
+def _scan_batch(Z: np.ndarray, G0: np.ndarray, G1: np.ndarray, g_prev: np.ndarray,
+                armed: np.ndarray, directions: np.ndarray, opts: RunOptions) -> int:
+    """Number of leading periods of a batch that the single-step path would accept as is.
+
+    A period is rejected (and everything after it) if its state is not finite or too large,
+    if a guard jumps across zero at its start (input change) or crosses inside it, with the
+    same arming rule as the single-step path.
+    """
+    n = Z.shape[0]
+    sq = np.einsum("ij,ij->i", Z[:, :-1], Z[:, :-1])
+    bad = ~(sq <= opts.max_state_norm**2)
+    if G0.shape[1]:
+        bad |= ~np.isfinite(G1).all(axis=1)
+        a = _armed(G1, directions[None, :], opts.guard_zero_tol)
+        armed_k = np.vstack([armed[None, :], armed[None, :] | np.logical_or.accumulate(a, 0)])
+        prev = np.vstack([g_prev[None, :], G1[:-1]])
+        hit = (_crossed_mask(prev, G0, directions[None, :])
+               | _crossed_mask(G0, G1, directions[None, :])) & armed_k[:n]
+        bad |= hit.any(axis=1)
+    idx = np.flatnonzero(bad)
+    return int(idx[0]) if idx.size else n
 
 
 def _armed(g: np.ndarray, directions: np.ndarray, tol: float) -> np.ndarray:

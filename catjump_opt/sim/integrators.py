@@ -192,6 +192,27 @@ class Stepper:
         self._guards = guard_fn
         self._fast_step = FastCall(self._step)
         self._fast_guards = FastCall(guard_fn) if guard_fn is not None else None
+        self._batches: dict = {}
+        self.n_guards = int(self._step.numel_out(1))
+
+    def batch(self, controller: ca.Function, n: int) -> FastCall:
+        """``n`` ZOH periods in one call: ``(z0 = [x; t], h, D (nu, n)) -> (Z, U, G0, G1)``.
+
+        Each period evaluates ``u = controller(t, x) + d_k``, one step of length ``h`` and the
+        guards at its start and end; ``Z`` (nx + 1, n) holds ``[x; t]`` after each period.
+        Built once per (controller, n) with CasADi ``mapaccum``.
+        """
+        key = (id(controller), n)
+        if key not in self._batches:
+            z = ca.MX.sym("z", self.nx + 1)
+            h = ca.MX.sym("h")
+            d = ca.MX.sym("d", self.nu)
+            x, t = z[: self.nx], z[self.nx]
+            u = controller(t, x) + d
+            xf, g0, g1 = self._step(x, u, h)
+            one = ca.Function("zoh_period", [z, h, d], [ca.vertcat(xf, t + h), u, g0, g1])
+            self._batches[key] = (FastCall(one.mapaccum("zoh_batch", n)), controller)
+        return self._batches[key][0]
 
     def step(self, x: np.ndarray, u: np.ndarray,
              h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
