@@ -205,12 +205,17 @@ def params_from_dict(d: Mapping[str, Any], prefix: str = "parameters") -> RobotP
         else:
             for c in chains:
                 chains[c][key] = v
+    per_chain = {k for k in ("m", "l", "a", "J", "V") if isinstance(d.get(k), Mapping)}
     built = {}
     for c, kw in chains.items():
         try:
             built[c] = ChainParams(**kw)
-        except ConfigError as e:
-            raise ConfigError(f"{prefix}.{e.path}", e.message) from None
+        except ConfigError as e:  # e.path is 'robot.m[1]' or 'm'
+            key = e.path.removeprefix("robot.")
+            base = key.split("[")[0]
+            if base in per_chain:
+                key = key.replace(base, f"{base}.{c}", 1)
+            raise ConfigError(f"{prefix}.{key}", e.message) from None
     g = d.get("g", 9.81)
     if isinstance(g, bool) or not isinstance(g, (int, float)):
         raise ConfigError(f"{prefix}.g", f"expected a number, got {g!r}")
