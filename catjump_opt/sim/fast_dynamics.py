@@ -67,57 +67,90 @@ class BlockMassSolver:
         return ca.vertcat(chol_solve(self.LF, B[0:6, :]), chol_solve(self.LR, B[6:12, :]))
 
 
-def schur_terms(model: RobotModel, mode: ContactMode, q: ca.SX):
-    """``(Minv-solver, J, Minv J^T, chol(X))`` at ``q`` for the constraints of ``mode``."""
-    J = ca.vertcat(model.Jb(q), ca.DM(model.contact_jacobian(mode)))
-    ms = BlockMassSolver(model.M(q))
-    MiJt = ms.solve(J.T)
-    LX = chol(J @ MiJt)
-    return ms, J, MiJt, LX
+class SchurKernels:
+    """SX Functions ``(M, J, f, c) -> (y, lam)`` solving ``[M J^T; J 0] [y; lam] = [f; c]``.
+
+    ``lam = X^{-1} (J M^{-1} f - c)``, ``X = J M^{-1} J^T``, ``y = M^{-1} (f - J^T lam)``, with
+    ``M`` (12, 12) block diagonal SPD and ``J`` (k, 12) of full row rank.  One Function per
+    ``k`` is built on first use (the symbolic factorisations are built once, then every mode
+    calls them), so building all 16 modes stays cheap.
+    """
+
+    def __init__(self) -> None:
+        self._by_k: dict[int, ca.Function] = {}
+
+    def __call__(self, M, J, f, c):
+        k = J.shape[0]
+        if k not in self._by_k:
+            Ms = ca.SX.sym("M", 12, 12)
+            Js = ca.SX.sym("J", k, 12)
+            fs = ca.SX.sym("f", 12)
+            cs = ca.SX.sym("c", k)
+            ms = BlockMassSolver(Ms)
+            MiJt = ms.solve(Js.T)
+            LX = chol(Js @ MiJt)
+            Mif = ms.solve(fs)
+            lam = chol_solve(LX, Js @ Mif - cs)
+            self._by_k[k] = ca.Function(f"schur_{k}", [Ms, Js, fs, cs], [Mif - MiJt @ lam, lam])
+        return self._by_k[k](M, J, f, c)
 
 
-def forward_dynamics_sx(model: RobotModel, mode: ContactMode) -> ca.Function:
+def _jacobian(model: RobotModel, mode: ContactMode, q):
+    return ca.vertcat(model.Jb(q), ca.DM(model.contact_jacobian(mode)))
+
+
+def forward_dynamics_sx(model: RobotModel, mode: ContactMode,
+                        kernels: SchurKernels | None = None) -> ca.Function:
     """``(q, dq, tau) -> (ddq (12), lam_b (3), lam_v (2k))`` as one SX Function.
 
     Same equations and sign conventions as ``model.forward_dynamics(mode)``.
     """
+    kernels = kernels or SchurKernels()
     q = ca.SX.sym("q", 12)
     dq = ca.SX.sym("dq", 12)
     tau = ca.SX.sym("tau", 6)
-    ms, J, MiJt, LX = schur_terms(model, mode, q)
+    J = _jacobian(model, mode, q)
     f = (ca.DM(model.B) @ tau - ca.DM(model.friction_vector(mode)) * dq
          - model.Cdq(q, dq) - model.G(q))
-    k = J.shape[0]
-    c = ca.vertcat(-model.dJb_dq(q, dq), ca.SX.zeros(k - 3, 1))
-    Mif = ms.solve(f)
-    lam = chol_solve(LX, J @ Mif - c)
-    ddq = Mif - MiJt @ lam
+    c = ca.vertcat(-model.dJb_dq(q, dq), ca.SX.zeros(J.shape[0] - 3, 1))
+    ddq, lam = kernels(model.M(q), J, f, c)
     return ca.Function(f"fd_sx_{mode.ident}", [q, dq, tau], [ddq, lam[:3], lam[3:]],
                        ["q", "dq", "tau"], ["ddq", "lam_b", "lam_v"])
 
 
-def impact_sx(model: RobotModel, mode_after: ContactMode) -> ca.Function:
-    """``(q, dq_minus) -> (dq_plus, Lambda_b, Lambda_v)`` (perfectly inelastic, eq. 17-19)."""
+def impact_sx(model: RobotModel, mode_after: ContactMode,
+              kernels: SchurKernels | None = None) -> ca.Function:
+    """``(q, dq_minus) -> (dq_plus, Lambda_b, Lambda_v)`` (perfectly inelastic, eq. 17-19).
+
+    ``[M J^T; J 0] [dq+; Lambda] = [M dq-; 0]``.
+    """
+    kernels = kernels or SchurKernels()
     q = ca.SX.sym("q", 12)
     dqm = ca.SX.sym("dq_minus", 12)
-    _, J, MiJt, LX = schur_terms(model, mode_after, q)
-    Lam = chol_solve(LX, J @ dqm)
-    return ca.Function(f"impact_sx_{mode_after.ident}", [q, dqm],
-                       [dqm - MiJt @ Lam, Lam[:3], Lam[3:]])
+    J = _jacobian(model, mode_after, q)
+    M = model.M(q)
+    dqp, Lam = kernels(M, J, M @ dqm, ca.SX.zeros(J.shape[0], 1))
+    return ca.Function(f"impact_sx_{mode_after.ident}", [q, dqm], [dqp, Lam[:3], Lam[3:]])
 
 
-def projection_sx(model: RobotModel, mode: ContactMode, residual, n_iter: int = 1) -> ca.Function:
+def projection_sx(model: RobotModel, mode: ContactMode, residual, n_iter: int = 1,
+                  kernels: SchurKernels | None = None) -> ca.Function:
     """``x (24) -> x`` projected onto the constraints of ``mode`` (see :mod:`.projection`).
 
-    ``residual(q)`` gives the position residual rows matching ``[J_b; J_v]``.
+    ``residual(q)`` gives the position residual rows matching ``[J_b; J_v]``.  Positions:
+    ``[M J^T; J 0] [d; mu] = [0; -r]``, ``q += d`` (``n_iter`` times); velocities: the impact
+    map with the same ``J``.
     """
+    kernels = kernels or SchurKernels()
     x = ca.SX.sym("x", 24)
     q, dq = x[:12], x[12:]
     for _ in range(n_iter):
-        _, _, MiJt, LX = schur_terms(model, mode, q)
-        q = q - MiJt @ chol_solve(LX, residual(q))
-    _, J, MiJt, LX = schur_terms(model, mode, q)
-    dq = dq - MiJt @ chol_solve(LX, J @ dq)
+        J = _jacobian(model, mode, q)
+        d, _ = kernels(model.M(q), J, ca.SX.zeros(12, 1), -residual(q))
+        q = q + d
+    J = _jacobian(model, mode, q)
+    M = model.M(q)
+    dq, _ = kernels(M, J, M @ dq, ca.SX.zeros(J.shape[0], 1))
     return ca.Function(f"project_sx_{mode.ident}", [x], [ca.vertcat(q, dq)])
 
 

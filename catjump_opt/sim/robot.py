@@ -42,7 +42,12 @@ from catjump_opt.errors import ConfigError
 from catjump_opt.model.contact import CHAINS, ContactMode, surface_normal, surface_tangent
 from catjump_opt.model.robot import CHAIN_OFFSET, RobotModel, build_robot_model
 from catjump_opt.params import SURFACES, Environment, RobotParams
-from catjump_opt.sim.fast_dynamics import forward_dynamics_sx, impact_sx, projection_sx
+from catjump_opt.sim.fast_dynamics import (
+    SchurKernels,
+    forward_dynamics_sx,
+    impact_sx,
+    projection_sx,
+)
 from catjump_opt.sim.projection import build_projection, constraint_residuals
 from catjump_opt.sim.system import Guard, HybridSystem, Mode, Reset
 
@@ -231,10 +236,11 @@ def build_robot_hybrid(
     u = sym.sym("u", NU)
     q, dq = x[:NQ], x[NQ:]
     fns: dict[str, dict] = {"project": {}, "drift": {}, "fd": {}, "impact": {}}
+    kernels = SchurKernels()
     for cm in modes.values():
         if dynamics == "sx":
-            fns["fd"][cm] = forward_dynamics_sx(model, cm)
-            fns["impact"][cm] = impact_sx(model, cm)
+            fns["fd"][cm] = forward_dynamics_sx(model, cm, kernels)
+            fns["impact"][cm] = impact_sx(model, cm, kernels)
         else:
             fns["fd"][cm] = model.forward_dynamics(cm)
             fns["impact"][cm] = model.impact(cm)
@@ -289,7 +295,8 @@ def build_robot_hybrid(
             return ca.vertcat(model.Jb(qq), Jv)
 
         if dynamics == "sx":
-            proj = projection_sx(model, cm, residual, n_iter=n_projection_iter)
+            proj = projection_sx(model, cm, residual, n_iter=n_projection_iter,
+                                 kernels=kernels)
         else:
             proj = build_projection(NQ, model.M, residual, jacobian, n_iter=n_projection_iter,
                                     name=f"project_{cm.ident}")
