@@ -150,8 +150,14 @@ def build_animation(run: RunData, fps: float = 25.0, speed: float = 1.0, dpi: in
     all_q = run.table.matrix(Q_NAMES)
     xlim, ylim = motion_extent(np.concatenate([pts, evaluate_points(model, all_q)]), run.env)
 
+    class _OffscreenCanvas(FigureCanvasAgg):
+        """Agg canvas whose ``draw_idle`` does nothing: each frame is drawn once, by the writer."""
+
+        def draw_idle(self, *args, **kwargs) -> None:
+            return None
+
     fig = Figure(figsize=figsize, dpi=dpi, layout="constrained")
-    FigureCanvasAgg(fig)
+    _OffscreenCanvas(fig)
     ax = fig.add_subplot()
     draw_environment(ax, run.env, xlim, ylim)
     com = evaluate_com(model, all_q)
@@ -176,6 +182,8 @@ def build_animation(run: RunData, fps: float = 25.0, speed: float = 1.0, dpi: in
         return line_f, line_r, label
 
     draw(0)
+    fig.canvas.draw()  # lay out once (the label is the widest frame content), then freeze
+    fig.set_layout_engine("none")
     anim = FuncAnimation(fig, draw, frames=len(times), interval=1000.0 / fps, blit=False,
                          repeat=False, cache_frame_data=False)
     return MotionAnimation(fig, anim, times, q, phase_of, fps, draw)

@@ -461,18 +461,31 @@ def contact_force_components(table: TrajectoryTable, frame: str = "surface"
 
 def plot_contact_forces(table: TrajectoryTable, frame: str = "surface",
                         phases: Sequence[PhaseSpan] | None = None,
-                        impacts: Sequence[float] | None = None, ax: Axes | None = None
-                        ) -> Figure:
+                        impacts: Sequence[float] | None = None, ax: Axes | None = None,
+                        rows: str = "knots") -> Figure:
     """Toe contact forces [N] vs t (see :func:`contact_force_components` for ``frame``).
 
     Fore toe blue, rear toe red; normal / x solid, tangential / y dashed.
+
+    Parameters
+    ----------
+    rows : {'knots', 'all'}
+        ``'knots'`` (default) draws only the rows with ``knot = 1`` (all rows if there is
+        none): the interpolated rows of an optimised ``trajectory.csv`` carry interpolated
+        accelerations, so the toe forces computed from them are not the solution's.
     """
+    if rows not in ("knots", "all"):
+        raise ConfigError("rows", f"expected 'knots' or 'all', got {rows!r}")
     fig, ax = _new_axes(ax, (8, 3))
     phases, impacts = _bands(table, phases, impacts)
     add_phase_bands(ax, phases, impacts)
-    t = table["t"]
+    keep = np.asarray(table["knot"]) > 0.5
+    if rows == "all" or not keep.any():
+        keep = np.ones(table.n_rows, dtype=bool)
+    t = table["t"][keep]
     comps = contact_force_components(table, frame)
     for n, v in comps.items():
+        v = v[keep]
         ax.plot(t, v, color="tab:blue" if n.startswith("f_F") else "tab:red",
                 ls="-" if n[-1] in "nx" else "--", lw=1.2, label=n, gid=n)
     ax.axhline(0.0, color="0.4", lw=0.5)

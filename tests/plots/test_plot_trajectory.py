@@ -137,9 +137,16 @@ def test_contact_forces_in_surface_axes(jump_run):
     roof = np.array(table.contact_F) == "roof"
     np.testing.assert_array_equal(comp["f_F_n"][roof], table["f_F_y"][roof])
     assert roof.any() and wall.any() and floor.any()
-    fig = tr.plot_contact_forces(table)
+    knot = table["knot"] > 0.5
+    assert 0 < knot.sum() < table.n_rows
+    fig = tr.plot_contact_forces(table)  # default: knot rows only
     ln = _line(fig.axes[0], "f_R_n")
-    np.testing.assert_array_equal(ln.get_ydata(), comp["f_R_n"])
+    np.testing.assert_array_equal(ln.get_xdata(), table["t"][knot])
+    np.testing.assert_array_equal(ln.get_ydata(), comp["f_R_n"][knot])
+    fig = tr.plot_contact_forces(table, rows="all")
+    np.testing.assert_array_equal(_line(fig.axes[0], "f_R_n").get_ydata(), comp["f_R_n"])
+    with pytest.raises(ConfigError, match="rows"):
+        tr.plot_contact_forces(table, rows="some")
     world = tr.contact_force_components(table, "world")
     np.testing.assert_array_equal(world["f_R_x"], fx)
     with pytest.raises(ConfigError, match="frame"):
