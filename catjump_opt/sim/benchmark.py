@@ -45,6 +45,11 @@ class SpeedReport:
         Wall-clock time of building the steppers (and compiling, with JIT) [s].
     realtime_factor : float
         ``duration / wall_time``.
+    cpu_time : float
+        CPU time of this process during the run [s] (``time.process_time``); unlike the wall
+        time it does not grow when other processes share the cores.
+    cpu_realtime_factor : float
+        ``duration / cpu_time``.
     n_steps : int
         Accepted steps.
     n_events : int
@@ -60,6 +65,8 @@ class SpeedReport:
     wall_time: float
     build_time: float
     realtime_factor: float
+    cpu_time: float
+    cpu_realtime_factor: float
     n_steps: int
     n_events: int
     max_drift: float
@@ -119,8 +126,10 @@ def robot_speed_benchmark(duration: float = 1.0, rate_hz: float = 1000.0,
     if compiled:  # build the batch Functions (one per batch length used) outside the timed run
         sim.run(x0, MODE, (0.0, duration), controller, schedule, options=opts)
     build = time.perf_counter() - t0
+    c0 = time.process_time()
     res = sim.run(x0, MODE, (0.0, duration), controller, schedule, options=opts)
+    cpu = time.process_time() - c0
     drift = max(max(hy.drift(x, m)) for x, m in zip(res.x, res.mode, strict=True))
     return SpeedReport(method, jit, compiled, duration, res.wall_time, build,
-                       res.realtime_factor,
+                       res.realtime_factor, cpu, duration / max(cpu, 1e-12),
                        res.n_steps, len(res.events), drift)

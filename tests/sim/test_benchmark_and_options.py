@@ -21,6 +21,10 @@ def test_benchmark_scenario_runs_at_fixed_rate_without_events_or_drift():
     assert rep.n_steps == 50 and rep.n_events == 0
     assert rep.max_drift < 1e-8
     assert rep.realtime_factor == pytest.approx(0.05 / rep.wall_time)
+    assert rep.cpu_realtime_factor == pytest.approx(0.05 / rep.cpu_time)
+    batched = robot_speed_benchmark(duration=0.05, method="rk4", jit=False, compiled=True,
+                                    batch=10)
+    assert batched.n_steps == 50 and batched.n_events == 0 and batched.max_drift < 1e-8
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="JIT needs a C compiler")
