@@ -146,3 +146,19 @@ def test_vertical_jump(tmp_path):
     assert main(["solve", str(ROOT / "problems/vertical_jump.toml"), "--out", str(out),
                  "--quiet", "--no-plots"]) == 0
     assert check_run(out).passed
+
+
+def test_failed_solve_writes_files_marked_failed(tmp_path, capsys):
+    text = (ROOT / "problems/vertical_jump.toml").read_text() + "\n[solver.ipopt]\nmax_iter = 3\n"
+    cfg = tmp_path / "short.toml"
+    cfg.write_text(text)
+    out = tmp_path / "failed"
+    assert main(["solve", str(cfg), "--out", str(out), "--quiet", "--no-plots"]) == 1
+    sol = read_json(out / "solution.json")
+    assert sol["solver"]["success"] is False
+    assert sol["solver"]["status"] == "Maximum_Iterations_Exceeded"
+    assert sol["solver"]["max_violation"]["value"] > 1e-6
+    assert sol["solver"]["max_violation"]["phase"]
+    assert (out / "trajectory.csv").exists()
+    captured = capsys.readouterr()
+    assert "FAILED" in captured.err
