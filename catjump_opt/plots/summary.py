@@ -13,7 +13,10 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from catjump_opt.errors import ConfigError
+from catjump_opt.model.robot import Q_NAMES
 from catjump_opt.plots.trajectory import (
     RunData,
     load_run,
@@ -70,11 +73,13 @@ def summary_figure(csv_path: str | Path, json_path: str | Path | None, png_path:
     Raises
     ------
     CatjumpError
-        Unreadable or malformed input (the message names the file).
+        Unreadable or malformed input (the message names the file).  Non-finite coordinates
+        (a diverged solve) do not raise: the stick-figure panel then names the affected
+        columns and the time series are drawn as they are.
     """
     if isinstance(dpi, bool) or not isinstance(dpi, int) or dpi < 10:
         raise ConfigError("dpi", f"expected an integer >= 10, got {dpi!r}")
-    run = load_run(csv_path, json_path)
+    run = load_run(csv_path, json_path, allow_nonfinite_q=True)
     from matplotlib.figure import Figure
 
     from catjump_opt.model.robot import build_robot_model
@@ -85,8 +90,16 @@ def summary_figure(csv_path: str | Path, json_path: str | Path | None, png_path:
     ax_q = fig.add_subplot(gs[1])
     ax_tau = fig.add_subplot(gs[2], sharex=ax_q)
     ax_f = fig.add_subplot(gs[3], sharex=ax_q)
-    model = build_robot_model(run.params, run.env)
-    plot_snapshots(run.table, run.env, run.params, n_frames=n_frames, ax=ax_stick, model=model)
+    bad_q = [n for n in Q_NAMES if not np.all(np.isfinite(run.table[n]))]
+    if bad_q:
+        ax_stick.text(0.5, 0.5, f"non-finite coordinates ({', '.join(bad_q[:4])}"
+                      f"{', ...' if len(bad_q) > 4 else ''}): no stick figures",
+                      transform=ax_stick.transAxes, ha="center", va="center", color="tab:red")
+        ax_stick.set_axis_off()
+    else:
+        model = build_robot_model(run.params, run.env)
+        plot_snapshots(run.table, run.env, run.params, n_frames=n_frames, ax=ax_stick,
+                       model=model)
     plot_joint_angles(run.table, run.phases, run.impacts, ax=ax_q)
     plot_torques(run.table, run.tau_max, run.phases, run.impacts, ax=ax_tau)
     plot_contact_forces(run.table, "surface", run.phases, run.impacts, ax=ax_f)

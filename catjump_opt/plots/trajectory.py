@@ -126,8 +126,12 @@ class RunData:
 # reading and checking
 
 
-def check_table(table: TrajectoryTable, source: str | Path = "trajectory") -> None:
+def check_table(table: TrajectoryTable, source: str | Path = "trajectory",
+                allow_nonfinite_q: bool = False) -> None:
     """Refuse tables the plots cannot draw: no rows, decreasing or non-finite time, non-finite q.
+
+    ``allow_nonfinite_q=True`` lets non-finite coordinates through (a diverged solve still gets
+    its time series in ``summary.png``).
 
     Raises
     ------
@@ -144,7 +148,7 @@ def check_table(table: TrajectoryTable, source: str | Path = "trajectory") -> No
     if bad.size:
         raise CatjumpError(f"{source}: column 't' decreases at data row {int(bad[0]) + 2} "
                            f"({t[bad[0]]!r} -> {t[bad[0] + 1]!r})")
-    for n in Q_NAMES:
+    for n in () if allow_nonfinite_q else Q_NAMES:
         v = table[n]
         if not np.all(np.isfinite(v)):
             raise CatjumpError(f"{source}: column {n!r} has non-finite values (data row "
@@ -223,7 +227,7 @@ def params_from_dict(d: Mapping[str, Any], prefix: str = "parameters") -> RobotP
 
 
 def load_run(csv_path: str | Path, json_path: str | Path | None = None,
-             events_from_json: bool = True) -> RunData:
+             events_from_json: bool = True, allow_nonfinite_q: bool = False) -> RunData:
     """Read and check a motion CSV and (optionally) its ``solution.json``.
 
     Parameters
@@ -235,6 +239,8 @@ def load_run(csv_path: str | Path, json_path: str | Path | None = None,
     events_from_json : bool
         Take the impact instants from the JSON (true for the optimised ``trajectory.csv``);
         ``False`` detects them in the CSV (use it for a ``simulation.csv`` next to a JSON).
+    allow_nonfinite_q : bool
+        See :func:`check_table`.
 
     Raises
     ------
@@ -243,7 +249,7 @@ def load_run(csv_path: str | Path, json_path: str | Path | None = None,
     """
     csv_path = Path(csv_path)
     table = read_trajectory_csv(csv_path)
-    check_table(table, csv_path)
+    check_table(table, csv_path, allow_nonfinite_q)
     data: dict[str, Any] = {}
     if json_path is not None and Path(json_path).exists():
         data = read_json(json_path)

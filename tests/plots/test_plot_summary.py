@@ -47,3 +47,22 @@ def test_summary_title_reports_solver(jump_run):
     assert title.startswith("synthetic_jump")
     bare = load_run(jump_run / "trajectory.csv")
     assert "no solver information" in summary_title(bare)
+
+
+def test_summary_of_a_diverged_solve_still_written(jump_run, tmp_path):
+    """Non-finite coordinates skip the stick figures instead of failing ``catjump solve``."""
+    lines = (jump_run / "trajectory.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    j = header.index("th_R3")
+    rows = []
+    for line in lines[1:]:
+        r = line.split(",")
+        r[j] = "nan"
+        rows.append(",".join(r))
+    csv = tmp_path / "trajectory.csv"
+    csv.write_text("\n".join([lines[0], *rows]) + "\n")
+    with pytest.raises(CatjumpError, match="th_R3"):
+        load_run(csv)  # the strict check still refuses it (e.g. for the animation)
+    out = summary_figure(csv, jump_run / "solution.json", tmp_path / "summary.png", dpi=30)
+    with Image.open(out) as im:
+        assert im.size == (330, 390)
