@@ -256,6 +256,7 @@ class Simulator:
         no_batch_at = math.nan  # start of a period the batch found an event in
         while t < tf - span_eps:
             if (use_batch and armed is not None and g_prev is not None and t != no_batch_at
+                    and not rt.python_guards and not rt.python_project
                     and t >= t0 + k_tick * period - span_eps
                     and math.floor((tf - t) / period + 1e-9) >= 2):
                 K = min(opts.batch, math.floor((tf - t) / period + 1e-9))

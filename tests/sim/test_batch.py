@@ -11,8 +11,12 @@ from catjump_opt.params import ChainParams, RobotParams
 from catjump_opt.sim import (
     CompiledController,
     ControlSchedule,
+    Guard,
+    HybridSystem,
     IntegratorOptions,
+    Mode,
     PiecewiseConstantDisturbance,
+    Reset,
     RunOptions,
     Simulator,
 )
@@ -70,3 +74,30 @@ def test_compiled_controller_validation():
         CompiledController(ca.Function("c", [t, x], [x]))
     with pytest.raises(ConfigError, match="sim.batch"):
         RunOptions(batch=-1)
+
+
+def test_batched_bouncing_ball_matches_analytic_and_single_steps():
+    g, e, h0 = 9.81, 0.7, 1.0
+    xs = ca.SX.sym("x", 2)
+    us = ca.SX.sym("u", 1)
+    f = ca.Function("ball", [xs, us], [ca.vertcat(xs[1], -g + us[0])])
+    gap = ca.Function("gap", [xs, us], [xs[0]])
+
+    def bounce(xm, u):
+        return Reset(np.array([xm[0], -e * xm[1]]))
+
+    sys_ = HybridSystem((Mode("air", f, (Guard("floor", gap, -1, "air", bounce),)),), 2, 1)
+    t = ca.SX.sym("t")
+    zero = CompiledController(ca.Function("zero", [t, xs], [0 * xs[0]]))
+    sim = Simulator(sys_, IntegratorOptions(method="rk4"))
+    runs = {b: sim.run(np.array([h0, 0.0]), "air", (0.0, 2.0), zero, ControlSchedule.zoh(200),
+                       options=RunOptions(batch=b)) for b in (0, 25)}
+    v1 = np.sqrt(2 * g * h0)
+    expected = [v1 / g]
+    while expected[-1] < 2.0:
+        expected.append(expected[-1] + 2 * e ** len(expected) * v1 / g)
+    got = [ev.t for ev in runs[25].events]
+    np.testing.assert_allclose(got, expected[: len(got)], atol=1e-9)
+    assert len(got) == sum(te < 2.0 for te in expected)
+    np.testing.assert_allclose(runs[25].x, runs[0].x, atol=1e-12)
+    assert runs[25].n_calls < runs[0].n_calls
