@@ -21,6 +21,9 @@ name = "tiny"
 roof_y = 0.5
 [limits]
 tau_max = 10.0
+[initial]
+posture = "joints"             # a fixed crouch: skips the manipulability search (fast setup)
+joints = [-1.9, 2.0, -2.4, 1.9, -2.0, 2.4]
 [[phases]]
 name = "push"
 contact = "R:floor"

@@ -38,7 +38,6 @@ def test_executors_map_unordered_agree():
     assert all(o.ok for o in outs)
 
 
-@pytest.mark.slow
 def test_a_killed_worker_loses_no_point_and_nothing_is_solved_twice(tmp_path):
     spec = _spec(tmp_path)
     victim = spec.points[2].key
@@ -66,7 +65,6 @@ def test_a_killed_worker_loses_no_point_and_nothing_is_solved_twice(tmp_path):
     assert h.count_calls(tmp_path / "fake", "start") == starts
 
 
-@pytest.mark.slow
 def test_a_point_that_always_kills_its_worker_becomes_an_error_row(tmp_path):
     spec = _spec(tmp_path)
     victim = spec.points[1].key
