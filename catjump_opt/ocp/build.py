@@ -152,6 +152,59 @@ class PhaseValues:
 
 
 @dataclass(frozen=True)
+class IntervalBlock:
+    """One phase's per-interval Function and where its inputs and rows live in the NLP.
+
+    The structured derivatives (:mod:`catjump_opt.ocp.assembly`) differentiate ``function``
+    once, symbolically, and map the result over the intervals.
+
+    Attributes
+    ----------
+    phase : str
+    function : casadi.Function
+        ``(X, U, Z, p, h) -> (defects, path, cost)`` in physical units (SX when possible).
+    is_sx : bool
+        Whether ``function`` is an SX Function (structured derivatives need it).
+    var_index : ndarray of int, shape (n_y, n_intervals)
+        Decision-vector index of every local input ``y = [vec X, vec U, vec Z, p, T]``.
+    var_scale : ndarray, shape (n_y,)
+        ``y_physical = var_scale * v_nlp[var_index[:, k]]`` (the same for every interval).
+    fractions : ndarray, shape (n_intervals,)
+        ``h_k = T * fractions[k]``.
+    row_index : ndarray of int, shape (n_rows_local, n_intervals)
+        Constraint row of each local output ``[defects; path]``.
+    shapes : tuple of (int, int)
+        Shapes of the ``X, U, Z`` inputs, then ``(n_p, 1)``.
+    """
+
+    phase: str
+    function: ca.Function
+    is_sx: bool
+    var_index: np.ndarray
+    var_scale: np.ndarray
+    fractions: np.ndarray
+    row_index: np.ndarray
+    shapes: tuple[tuple[int, int], ...]
+
+
+@dataclass(frozen=True)
+class RestBlock:
+    """Everything that is not per interval: final-point, boundary and link rows, total duration,
+    terminal and link costs.
+
+    Attributes
+    ----------
+    function : casadi.Function
+        ``v_nlp -> (cost, g_rest)`` (MX; ``cost`` includes ``objective_scale``).
+    row_index : ndarray of int, shape (n_rest,)
+        Constraint row of each element of ``g_rest``.
+    """
+
+    function: ca.Function
+    row_index: np.ndarray
+
+
+@dataclass(frozen=True)
 class NLP:
     """A transcribed problem, ready for ``nlpsol``.
 
@@ -176,6 +229,10 @@ class NLP:
         Each phase's ``dynamics(x, u, z, p)`` (for dense output).
     build_time_s : float
         Wall time spent building.
+    blocks : tuple of IntervalBlock
+        Per-phase interval Functions (for the structured derivatives).
+    rest : RestBlock or None
+        The remaining rows and costs.
     """
 
     problem: ProblemSpec
@@ -194,6 +251,8 @@ class NLP:
     link_slices: dict[str, slice]
     dynamics: dict[str, ca.Function]
     build_time_s: float
+    blocks: tuple[IntervalBlock, ...] = ()
+    rest: RestBlock | None = None
 
     @property
     def n_var(self) -> int:
@@ -371,6 +430,14 @@ def build(problem: ProblemSpec, transcription: Transcription,
     ends: dict[str, tuple[ca.MX, ca.MX, ca.MX, ca.MX]] = {}
     dyn_fns: dict[str, ca.Function] = {}
     T_all = []
+    blocks: list[IntervalBlock] = []
+    J_rest = ca.MX.zeros(1, 1)
+    rest_parts: list[ca.MX] = []
+    rest_rows: list[np.ndarray] = []
+
+    def add_rest(expr: ca.MX, n: int) -> None:
+        rest_parts.append(expr)
+        rest_rows.append(np.arange(len(rows) - n, len(rows)))
 
     for i, ph in enumerate(problem.phases):
         lay = layouts[ph.name]
@@ -420,10 +487,12 @@ def build(problem: ProblemSpec, transcription: Transcription,
         T_all.append(T)
         N = ph.n_intervals
         h = T * ca.DM(lay.fractions).T  # (1, N): one interval length per mapped call
+        is_sx = True
         try:
             f_int, path_rows = _interval_function(problem, i, ph, tr, ca.SX)
         except RuntimeError:
             f_int, path_rows = _interval_function(problem, i, ph, tr, ca.MX)
+            is_sx = False
         fmap = f_int.map(N, "serial") if parallel == "serial" else \
             f_int.map(N, "thread", max(1, min(N, os.cpu_count() or 1)))
         xc = lay.x_cols.ravel().tolist()
@@ -434,6 +503,7 @@ def build(problem: ProblemSpec, transcription: Transcription,
         dyn_fns[ph.name] = dyn
 
         # defects
+        def_start = len(rows)
         g_parts.append(ca.vec(D))
         n_def_rows = f_int.numel_out(0)
         lbg.append(np.zeros(n_def_rows * N))
@@ -445,6 +515,7 @@ def build(problem: ProblemSpec, transcription: Transcription,
 
         # path constraints at owned u/z points
         n_uo = len(tr.uz_tau)
+        path_start = len(rows)
         if path_rows:
             g_parts.append(ca.vec(P))
             lo_pt, hi_pt = [], []
@@ -461,6 +532,8 @@ def build(problem: ProblemSpec, transcription: Transcription,
                 for j in range(n_uo):
                     node = k * n_uo + j
                     rows.extend(RowInfo(ph.name, node, nm, m, str(m)) for nm, m in path_rows)
+        blocks.append(_interval_block(ph, lay, f_int, is_sx, scale, def_start, n_def_rows,
+                                      path_start, len(path_rows) * n_uo))
 
         # final point: extra path constraints (shared-end transcriptions) and "final" ones
         xf, uf, zf = X[:, -1], U[:, -1], Z[:, -1]
@@ -474,6 +547,7 @@ def build(problem: ProblemSpec, transcription: Transcription,
             lbg.append(_bvec(c.lb, n))
             ubg.append(_bvec(c.ub, n))
             rows.extend(RowInfo(ph.name, last, c.name, m, str(m)) for m in range(n))
+            add_rest(g_parts[-1], n)
 
         # boundary constraints and terminal cost
         x0 = X[:, 0]
@@ -484,9 +558,11 @@ def build(problem: ProblemSpec, transcription: Transcription,
             lbg.append(_bvec(c.lb, n))
             ubg.append(_bvec(c.ub, n))
             rows.extend(RowInfo(ph.name, None, c.name, m, str(m)) for m in range(n))
+            add_rest(g_parts[-1], n)
         phi = problem.function(f"phases[{i}].terminal_cost")
         if phi is not None:
             J = J + phi(x0, xf, p, T)
+            J_rest = J_rest + phi(x0, xf, p, T)
         ends[ph.name] = (x0, xf, p, T)
 
     # ---- links
@@ -503,26 +579,63 @@ def build(problem: ProblemSpec, transcription: Transcription,
         cost = problem.function(f"links[{j}].cost")
         if cost is not None:
             J = J + cost(xfb, pbf, x0a, paf, V[sl])
+            J_rest = J_rest + cost(xfb, pbf, x0a, paf, V[sl])
         n = fn.numel_out(0)
         lbg.append(_bvec(lk.lb, n))
         ubg.append(_bvec(lk.ub, n))
         rows.extend(RowInfo(lk.name, None, lk.name, m, str(m)) for m in range(n))
+        add_rest(g_parts[-1], n)
     if problem.total_duration is not None:
         g_parts.append(sum(T_all[1:], T_all[0]))
         lbg.append(np.array([float(problem.total_duration[0])]))
         ubg.append(np.array([float(problem.total_duration[1])]))
         rows.append(RowInfo("problem", None, "total_duration", 0, "0"))
+        add_rest(g_parts[-1], 1)
 
     with np.errstate(invalid="ignore"):
         lbx_s = lbx / scale
         ubx_s = ubx / scale
     g = ca.vertcat(*g_parts) if g_parts else ca.MX(0, 1)
+    obj_scale = float(problem.objective_scale)
+    rest = RestBlock(
+        function=ca.Function("nlp_rest", [V], [J_rest * obj_scale,
+                                               ca.vertcat(*rest_parts) if rest_parts
+                                               else ca.MX(0, 1)]),
+        row_index=(np.concatenate(rest_rows) if rest_rows else np.zeros(0, dtype=int)))
     return NLP(
         problem=problem, transcription=tr, x=V, f=J * float(problem.objective_scale), g=g,
         lbx=lbx_s, ubx=ubx_s, lbg=np.concatenate(lbg) if lbg else np.zeros(0),
         ubg=np.concatenate(ubg) if ubg else np.zeros(0), scale=scale, rows=tuple(rows),
         variables=tuple(variables), layouts=layouts, link_slices=link_slices,
         dynamics=dyn_fns, build_time_s=time.perf_counter() - t_start,
+        blocks=tuple(blocks), rest=rest,
+    )
+
+
+def _interval_block(ph: PhaseSpec, lay: PhaseLayout, f_int: ca.Function, is_sx: bool,
+                    scale: np.ndarray, def_start: int, n_def: int, path_start: int,
+                    n_path: int) -> IntervalBlock:
+    """Index tables of one phase's intervals (see :class:`IntervalBlock`)."""
+    b = lay.blocks()
+    N = lay.n_intervals
+    cols = []
+    for k_blk, n, cidx in (("x", ph.n_x, lay.x_cols), ("u", ph.n_u, lay.uz_cols),
+                           ("z", ph.n_z, lay.uz_cols)):
+        start = b[k_blk].start
+        # (n_cols, n) per interval -> column-major vec of the (n, n_cols) input
+        idx = start + cidx[:, :, None] * n + np.arange(n)[None, None, :]
+        cols.append(idx.reshape(N, -1))
+    cols.append(np.tile(np.arange(b["p"].start, b["p"].stop), (N, 1)))
+    cols.append(np.full((N, 1), b["T"].start))
+    var_index = np.concatenate(cols, axis=1).T.astype(np.int64)
+    rows_def = def_start + np.arange(N)[None, :] * n_def + np.arange(n_def)[:, None]
+    rows_path = path_start + np.arange(N)[None, :] * n_path + np.arange(n_path)[:, None]
+    shapes = tuple((f_int.size1_in(j), f_int.size2_in(j)) for j in range(3)) + ((ph.n_p, 1),)
+    return IntervalBlock(
+        phase=ph.name, function=f_int, is_sx=is_sx, var_index=var_index,
+        var_scale=scale[var_index[:, 0]].copy(), fractions=np.asarray(lay.fractions, float),
+        row_index=np.concatenate([rows_def, rows_path], axis=0).astype(np.int64),
+        shapes=shapes,
     )
 
 

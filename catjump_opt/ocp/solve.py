@@ -16,7 +16,8 @@ from typing import Any, TextIO
 import casadi as ca
 import numpy as np
 
-from catjump_opt.errors import ConfigError
+from catjump_opt.errors import CatjumpError, ConfigError
+from catjump_opt.ocp.assembly import structured_derivatives
 from catjump_opt.ocp.build import NLP, PhaseLayout, PhaseValues, build
 from catjump_opt.ocp.guess import Guess, initial_point
 from catjump_opt.ocp.spec import ProblemSpec
@@ -27,6 +28,7 @@ Progress = Callable[[int, float, float, float, float], None]
 
 _DEFAULT_IPOPT = {"linear_solver": "mumps", "print_level": 0, "sb": "yes",
                   "hessian_approximation": "exact"}
+_DERIVATIVES = ("structured", "casadi")
 _WARM_IPOPT = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9,
                "warm_start_bound_frac": 1e-9, "warm_start_slack_bound_push": 1e-9,
                "warm_start_slack_bound_frac": 1e-9, "warm_start_mult_bound_push": 1e-9,
@@ -274,7 +276,8 @@ def _split_options(options: Mapping[str, Any] | None) -> tuple[dict, dict]:
 
 def solve(problem: ProblemSpec, transcription: Transcription | None = None,
           guess: Guess | None = None, options: Mapping[str, Any] | None = None,
-          progress: Progress | None = None, parallel: str = "serial") -> SolveResult:
+          progress: Progress | None = None, parallel: str = "serial",
+          derivatives: str = "structured") -> SolveResult:
     """Transcribe ``problem`` and solve it with Ipopt (MUMPS, exact Hessian by default).
 
     Parameters
@@ -293,11 +296,18 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
         the Lagrangian gradient of the NLP.  See :func:`print_progress`.
     parallel : {"serial", "thread"}
         Evaluation of the mapped per-interval Functions.
+    derivatives : {"structured", "casadi"}
+        ``"structured"`` (default): gradient, Jacobian and Hessian of the Lagrangian assembled
+        from per-interval symbolic derivatives (:mod:`catjump_opt.ocp.assembly`; 2-4x cheaper
+        per evaluation); falls back to ``"casadi"`` when a phase's functions are MX-only.
+        ``"casadi"``: CasADi differentiates the whole MX graph.
 
     Returns
     -------
     SolveResult
     """
+    if derivatives not in _DERIVATIVES:
+        raise ConfigError("derivatives", f"expected one of {_DERIVATIVES}, got {derivatives!r}")
     tr = transcription if transcription is not None else HermiteSimpson()
     nlp = build(problem, tr, parallel=parallel)
     x0, lam_x0, lam_g0 = initial_point(nlp, guess)
@@ -310,6 +320,15 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     opts.update(casadi_user)
     opts["ipopt"] = ipopt_opts
     t_start = time.perf_counter()
+    if derivatives == "structured" and "grad_f" not in opts and "jac_g" not in opts \
+            and "hess_lag" not in opts:
+        try:
+            der = structured_derivatives(nlp, parallel=parallel)
+        except CatjumpError:
+            der = None
+        if der is not None:
+            exact = ipopt_opts.get("hessian_approximation", "exact") == "exact"
+            opts.update(der.options(exact_hessian=exact))
     cb = None
     if progress is not None:
         cb = _IterationCallback(nlp, progress, t_start)
