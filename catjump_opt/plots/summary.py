@@ -84,8 +84,10 @@ def summary_figure(csv_path: str | Path, json_path: str | Path | None, png_path:
 
     from catjump_opt.model.robot import build_robot_model
 
-    fig = Figure(figsize=figsize, layout="constrained")
-    gs = fig.add_gridspec(4, 1, height_ratios=(2.4, 1.0, 1.0, 1.0))
+    # fixed margins (room for the legends on the right): a constrained layout costs ~1/3 more
+    fig = Figure(figsize=figsize)
+    gs = fig.add_gridspec(4, 1, height_ratios=(2.4, 1.0, 1.0, 1.0), left=0.08, right=0.88,
+                          top=0.94, bottom=0.045, hspace=0.32)
     ax_stick = fig.add_subplot(gs[0])
     ax_q = fig.add_subplot(gs[1])
     ax_tau = fig.add_subplot(gs[2], sharex=ax_q)

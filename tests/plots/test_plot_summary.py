@@ -15,9 +15,10 @@ from catjump_opt.plots.trajectory import load_run
 def test_summary_png_size_and_speed(jump_run, tmp_path):
     out = tmp_path / "sub" / "summary.png"
     summary_figure(jump_run / "trajectory.csv", jump_run / "solution.json", out)  # warm imports
-    t0 = time.perf_counter()
+    # CPU time of this process: the wall clock of a shared CI machine measures the neighbours
+    t0 = time.process_time()
     got = summary_figure(jump_run / "trajectory.csv", jump_run / "solution.json", out)
-    elapsed = time.perf_counter() - t0
+    elapsed = time.process_time() - t0
     assert got == out and out.is_file()
     with Image.open(out) as im:
         assert im.format == "PNG"
@@ -25,7 +26,7 @@ def test_summary_png_size_and_speed(jump_run, tmp_path):
                            round(SUMMARY_FIGSIZE[1] * SUMMARY_DPI))
         # not blank: the figure has many distinct colours (bands, lines, block)
         assert len(im.convert("RGB").getcolors(maxcolors=1 << 20)) > 50
-    assert elapsed < 2.0, f"summary took {elapsed:.2f} s"
+    assert elapsed < 2.0, f"summary took {elapsed:.2f} s of CPU"
     assert [p.name for p in tmp_path.joinpath("sub").iterdir()] == ["summary.png"]  # no temp
 
 
