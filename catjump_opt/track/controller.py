@@ -1,0 +1,236 @@
+"""Run-time tracking controllers ``(t, x, mode) -> tau`` for the hybrid simulator.
+
+* :class:`OpenLoopController`: replays the reference torques by the clock, ``tau(t)``.
+* :class:`PhaseTracker`: feed-forward plus TVLQR feedback, per phase in the phase's view
+  coordinates.  The phase advances when the simulator reports the next phase's contact mode
+  (the event actually detected), and the phase clock restarts there.  A stance whose reference
+  has ended while the toe is still pinned runs the next flight's law (the lift-off is a
+  consequence of the torques).  In a mode that is neither the current nor the next phase's the
+  current phase's law continues (counted in ``off_nominal_calls``).  Optional contact safeguard
+  in a stance: the torque is changed by the least amount that keeps the predicted normal force
+  (nominal model) at least ``min_normal_force`` until ``release_time`` before the reference
+  lift-off.  Torques saturate at ``±tau_max``; saturated calls are counted.
+
+A controller object holds the state of one run (phase index, logs): build a new one per run.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from catjump_opt.control.tvlqr import TVLQRPolicy
+from catjump_opt.errors import ConfigError
+from catjump_opt.model.contact import surface_normal
+from catjump_opt.track.reference import PhaseReference, Reference
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Gaussian measurement noise on the state the controller sees.
+
+    Attributes
+    ----------
+    std : float
+        Standard deviation on positions [m, rad].
+    velocity_ratio : float
+        Velocities get ``std * velocity_ratio`` [m/s, rad/s].
+    seed : int
+    """
+
+    std: float = 0.0
+    velocity_ratio: float = 10.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.std) and self.std >= 0):
+            raise ConfigError("noise", f"must be a finite number >= 0, got {self.std!r}")
+
+    def generator(self):
+        return np.random.default_rng([int(self.seed), 7])
+
+    def sample(self, rng, nx: int = 24) -> np.ndarray:
+        if self.std == 0.0:
+            return np.zeros(nx)
+        scale = np.r_[np.full(nx // 2, self.std), np.full(nx // 2, self.std * self.velocity_ratio)]
+        return rng.standard_normal(nx) * scale
+
+
+class OpenLoopController:
+    """The reference torques replayed against the clock (phase by reference time)."""
+
+    def __init__(self, reference: Reference):
+        ts, us = [], []
+        for p in reference.phases:
+            ts.append(p.t_start + p.s)
+            us.append(p.u)
+        self.t = np.concatenate(ts)
+        self.u = np.vstack(us)
+        self.tau_max = reference.tau_max
+        self.n_calls = 0
+        self.n_saturated = 0
+
+    def __call__(self, t: float, x: np.ndarray, mode: str) -> np.ndarray:
+        self.n_calls += 1
+        u = np.array([np.interp(t, self.t, self.u[:, j]) for j in range(6)])
+        if np.any(np.abs(u) > self.tau_max):
+            self.n_saturated += 1
+        return np.clip(u, -self.tau_max, self.tau_max)
+
+    @property
+    def saturation_fraction(self) -> float:
+        return self.n_saturated / max(self.n_calls, 1)
+
+
+def _force_function(ph: PhaseReference) -> ca.Function:
+    """``(x_v, p) -> (n·f at tau=0, d(n·f)/dtau (1x6))`` for a single stance (nominal model)."""
+    view = ph.view
+    n = view.n
+    x = ca.MX.sym("x", 2 * n)
+    tau = ca.MX.sym("tau", 6)
+    p = ca.MX.sym("p", 2)
+    ddq = view.forward_dynamics(ph.mode)(x[:n], x[n:], tau, p)[0]
+    f = view.params.mass * (view.com_acc(x[:n], x[n:], ddq, p) + ca.vertcat(0, view.params.g))
+    nrm = ca.DM(surface_normal(ph.mode.contacts[0][1]))
+    fn = ca.dot(nrm, f)
+    g = ca.Function("fn", [x, tau, p], [fn, ca.jacobian(fn, tau)])
+    return ca.Function(f"normal_force_{ph.name}", [x, p], g(x, ca.DM.zeros(6), p))
+
+
+@dataclass(frozen=True)
+class TrackerOptions:
+    """Options of :class:`PhaseTracker`.
+
+    Attributes
+    ----------
+    feedback : bool
+        ``False`` gives event-indexed feed-forward only.
+    min_normal_force : float or None
+        Contact safeguard floor [N] (``None`` disables it).
+    release_time : float
+        The safeguard stops this long before the reference lift-off [s].
+    """
+
+    feedback: bool = True
+    min_normal_force: float | None = 1.0
+    release_time: float = 0.01
+
+
+class PhaseTracker:
+    """Feed-forward + TVLQR tracking with event-driven phase switching (one run).
+
+    Parameters
+    ----------
+    reference : Reference
+        Its phase torques are the feed-forward (use ``Reference.with_feedforward`` for ILC).
+    policy : TVLQRPolicy or None
+        Gains; ``None`` means no feedback.
+    options : TrackerOptions
+    noise : SensorNoise or None
+    """
+
+    def __init__(self, reference: Reference, policy: TVLQRPolicy | None,
+                 options: TrackerOptions | None = None, noise: SensorNoise | None = None):
+        self.ref = reference
+        self.policy = policy
+        self.opts = options or TrackerOptions()
+        self.noise = noise or SensorNoise()
+        self._rng = self.noise.generator()
+        self.tau_max = reference.tau_max
+        self.K = [None if policy is None or not self.opts.feedback else policy.gains(p.name).K
+                  for p in reference.phases]
+        self.force_fn = [None if p.is_flight or self.opts.min_normal_force is None
+                         else _force_function(p) for p in reference.phases]
+        self.maps = [reference.maps[p.view.name] for p in reference.phases]
+        self.idx = 0
+        self.t_switch = None
+        self.switch_times: list[tuple[str, float]] = []
+        self.n_calls = 0
+        self.n_saturated = 0
+        self.off_nominal_calls = 0
+        self.safeguard_calls = 0
+        # per-call log: phase index, grid index, state error, feedback torque
+        self.log_phase: list[int] = []
+        self.log_k: list[int] = []
+        self.log_dx: list[np.ndarray] = []
+        self.log_ufb: list[np.ndarray] = []
+
+    @property
+    def saturation_fraction(self) -> float:
+        return self.n_saturated / max(self.n_calls, 1)
+
+    def _advance(self, t: float, mode: str) -> None:
+        phases = self.ref.phases
+        if self.t_switch is None:
+            self.t_switch = t
+        if mode == phases[self.idx].label:
+            return
+        for j in (self.idx + 1, self.idx + 2):
+            if j < len(phases) and phases[j].label == mode:
+                self.idx = j
+                self.t_switch = t
+                self.switch_times.append((phases[j].name, t))
+                return
+        self.off_nominal_calls += 1
+
+    def __call__(self, t: float, x: np.ndarray, mode: str) -> np.ndarray:
+        self.n_calls += 1
+        self._advance(t, mode)
+        phases = self.ref.phases
+        i = self.idx
+        s = t - self.t_switch
+        ph = phases[i]
+        if s > ph.duration and not ph.is_flight and i + 1 < len(phases) \
+                and phases[i + 1].is_flight:
+            i, s = i + 1, s - ph.duration  # stance over: the next flight's law
+            ph = phases[i]
+        xm = x + self.noise.sample(self._rng, x.size) if self.noise.std > 0 else x
+        xv, p = self.maps[i](xm[:12], xm[12:])
+        k = ph.index(s)
+        if k + 1 < ph.n_grid:
+            w = min(max((s - ph.s[k]) / (ph.s[k + 1] - ph.s[k]), 0.0), 1.0)
+            xr = (1 - w) * ph.x[k] + w * ph.x[k + 1]
+            ur = (1 - w) * ph.u[k] + w * ph.u[k + 1]
+        else:
+            xr, ur = ph.x[k], ph.u[k]
+        dx = xv - xr
+        ufb = -self.K[i][k] @ dx if self.K[i] is not None else np.zeros(6)
+        u = ur + ufb
+        ff = self.force_fn[i]
+        if ff is not None and s < ph.duration - self.opts.release_time:
+            f0, b = (np.array(v).ravel() for v in ff(xv, p))
+            fn = float(f0[0] + b @ u)
+            if fn < self.opts.min_normal_force and b @ b > 0:
+                u = u + (self.opts.min_normal_force - fn) * b / (b @ b)
+                self.safeguard_calls += 1
+        if np.any(np.abs(u) > self.tau_max):
+            self.n_saturated += 1
+            u = np.clip(u, -self.tau_max, self.tau_max)
+        self.log_phase.append(i)
+        self.log_k.append(k)
+        self.log_dx.append(dx)
+        self.log_ufb.append(u - ur)
+        return u
+
+    def phase_errors(self) -> dict[str, dict[str, np.ndarray]]:
+        """Per phase: grid indices ``k``, state errors ``dx`` (M, 2n), feedback ``u_fb`` (M, 6).
+
+        ``u_fb`` is the applied torque minus the feed-forward (feedback, safeguard and
+        saturation included).
+        """
+        out = {}
+        ph_idx = np.array(self.log_phase, dtype=int)
+        ks = np.array(self.log_k, dtype=int)
+        for i, ph in enumerate(self.ref.phases):
+            sel = np.nonzero(ph_idx == i)[0]
+            out[ph.name] = {
+                "k": ks[sel],
+                "dx": (np.array([self.log_dx[j] for j in sel]) if sel.size
+                       else np.zeros((0, 2 * ph.n))),
+                "u_fb": (np.array([self.log_ufb[j] for j in sel]) if sel.size
+                         else np.zeros((0, 6))),
+            }
+        return out

@@ -1,0 +1,269 @@
+"""One tracking run: the reference, a controller, a (perturbed) plant, the simulator, metrics.
+
+The plant is :func:`catjump_opt.sim.robot.build_robot_hybrid` with the plant parameters of a
+:class:`~catjump_opt.track.plant.PlantSpec`; the controller is evaluated every
+``control_dt`` and right after every event (``ControlSchedule.continuous``), integration is
+RK4 with ``max_step``.  The run lasts the reference plus ``t_extra`` seconds (the last phase's
+law holds the final posture).
+
+Landing (``landed``): the run ends with the fore toe pinned on the roof and no other contact
+(mode ``F:roof`` — the last phase's mode), it touched the roof during the run, and no robot
+point ever penetrated the floor or the wall-and-roof block by more than ``penetration_tol``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from catjump_opt.control.tvlqr import TVLQRPolicy
+from catjump_opt.errors import ConfigError, SimulationError
+from catjump_opt.model.robot import CHAIN_OFFSET, robot_points
+from catjump_opt.sim import ControlSchedule, IntegratorOptions, RunOptions, Simulator
+from catjump_opt.sim.result import SimResult
+from catjump_opt.sim.robot import RobotHybrid, build_robot_hybrid
+from catjump_opt.track.controller import (
+    OpenLoopController,
+    PhaseTracker,
+    SensorNoise,
+    TrackerOptions,
+)
+from catjump_opt.track.plant import PlantSpec
+from catjump_opt.track.reference import Reference
+
+CONTROLLERS = ("open-loop", "feedforward", "tvlqr", "ilc")
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """Numerical settings of a tracking run.
+
+    Attributes
+    ----------
+    control_dt : float
+        Controller period [s].
+    max_step : float
+        Integration step [s] (RK4).
+    t_extra : float
+        Simulated time after the end of the reference [s].
+    penetration_tol : float
+        Allowed penetration of any robot point [m].
+    tracker : TrackerOptions
+    jit : bool
+        Compile the integration steps (worth it only for many runs on one plant).
+    """
+
+    control_dt: float = 1e-3
+    max_step: float = 5e-4
+    t_extra: float = 0.1
+    penetration_tol: float = 2e-3
+    tracker: TrackerOptions = field(default_factory=TrackerOptions)
+    jit: bool = False
+
+    def __post_init__(self) -> None:
+        for k in ("control_dt", "max_step", "penetration_tol"):
+            v = getattr(self, k)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(k, f"must be a finite number > 0, got {v!r}")
+        if not (math.isfinite(self.t_extra) and self.t_extra >= 0):
+            raise ConfigError("t_extra", f"must be >= 0 s, got {self.t_extra!r}")
+
+
+@dataclass(frozen=True)
+class RunMetrics:
+    """What ``tracking.json`` reports for one run (plain data)."""
+
+    seed: int
+    controller: str
+    landed: bool
+    landing_error_m: float | None
+    max_tracking_error: dict[str, float | None]
+    rms_tracking_error: dict[str, float | None]
+    saturation_fraction: float
+    criterion: float
+    final_mode: str
+    status: str
+    events: list[tuple[float, str]]
+    max_penetration_m: float
+    realtime_factor: float
+    wall_time_s: float
+    mass_factors: list[list[float]]
+    error: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+@dataclass(frozen=True)
+class TrackRun:
+    """A finished run: metrics, the raw simulation and the controller object."""
+
+    metrics: RunMetrics
+    result: SimResult | None
+    controller: Any
+    hybrid: RobotHybrid
+
+
+def points_function(reference: Reference) -> ca.Function:
+    """``q (12) -> points (2 x n)`` of the robot (link lengths of the nominal model)."""
+    q = ca.SX.sym("q", 12)
+    return ca.Function("points", [q], [robot_points(q, reference.params)])
+
+
+def max_penetration(result: SimResult, reference: Reference, points: ca.Function) -> float:
+    """Largest penetration [m] of any robot point into the floor or the block, over the run."""
+    env = reference.env
+    worst = 0.0
+    P = np.array(points.map(result.x.shape[0])(result.x[:, :12].T))
+    n_pts = P.shape[1] // result.x.shape[0]
+    P = P.reshape(2, result.x.shape[0], n_pts, order="F")
+    X, Y = P[0], P[1]
+    worst = max(worst, float(np.max(env.floor_y - Y, initial=0.0)))
+    inside = np.minimum(env.wall_x - X, env.roof_y - Y)
+    worst = max(worst, float(np.max(inside, initial=0.0)))
+    return worst
+
+
+def tracking_criterion(phase_errors: dict, weights: np.ndarray | None = None) -> float:
+    """Mean squared view-position error [rad² or m²] over all controller calls of a run."""
+    tot, cnt = 0.0, 0
+    for v in phase_errors.values():
+        dx = v["dx"]
+        if dx.shape[0]:
+            n = dx.shape[1] // 2
+            tot += float(np.sum(dx[:, :n] ** 2))
+            cnt += dx.shape[0]
+    return tot / max(cnt, 1)
+
+
+def make_simulator(reference: Reference, plant: PlantSpec, settings: RunSettings):
+    """``(RobotHybrid, Simulator)`` of the plant (reuse across trials on the same plant)."""
+    hy = build_robot_hybrid(plant.params(reference.params), reference.env)
+    sim = Simulator(hy.system, IntegratorOptions(method="rk4", jit=settings.jit))
+    return hy, sim
+
+
+def run_tracking(reference: Reference, controller: str, plant: PlantSpec,
+                 policy: TVLQRPolicy | None = None, settings: RunSettings | None = None,
+                 simulator: tuple[RobotHybrid, Simulator] | None = None) -> TrackRun:
+    """Simulate one jump under ``controller`` on the plant of ``plant``.
+
+    Parameters
+    ----------
+    reference : Reference
+        The motion to follow (its torques are the feed-forward).
+    controller : {"open-loop", "feedforward", "tvlqr", "ilc"}
+        ``open-loop``: reference torques by the clock; ``feedforward``: by the detected
+        phase, no feedback; ``tvlqr``/``ilc``: phase-indexed feed-forward + TVLQR feedback
+        (``ilc`` differs only in the feed-forward the caller put in ``reference``).
+    plant : PlantSpec
+    policy : TVLQRPolicy
+        Needed for ``tvlqr`` and ``ilc``.
+    settings : RunSettings
+    simulator : (RobotHybrid, Simulator), optional
+        Reuse compiled steppers (same plant!).
+
+    Returns
+    -------
+    TrackRun
+        A simulation failure (``SimulationError``) is reported in ``metrics.error`` with
+        ``landed = False``, never raised.
+    """
+    if controller not in CONTROLLERS:
+        raise ConfigError("controller", f"expected one of {CONTROLLERS}, got {controller!r}")
+    settings = settings or RunSettings()
+    if controller in ("tvlqr", "ilc") and policy is None:
+        raise ConfigError("controller", f"{controller!r} needs a TVLQR policy")
+    hy, sim = simulator or make_simulator(reference, plant, settings)
+    noise = SensorNoise(plant.noise, seed=plant.seed)
+    if controller == "open-loop":
+        ctrl = OpenLoopController(reference)
+    else:
+        ctrl = PhaseTracker(reference, policy if controller != "feedforward" else None,
+                            settings.tracker, noise)
+    t_end = reference.t_end + settings.t_extra
+    dist = plant.disturbance_signal(t_end + 1.0)
+    wall0 = time.perf_counter()
+    error = None
+    res = None
+    try:
+        res = sim.run(reference.x0, reference.phases[0].label, (0.0, t_end), ctrl,
+                      ControlSchedule.continuous(settings.control_dt), dist,
+                      options=RunOptions(max_step=settings.max_step))
+    except SimulationError as e:
+        error = str(e)
+    wall = time.perf_counter() - wall0
+    metrics = evaluate(reference, controller, plant, res, ctrl, wall, error,
+                       penetration_tol=settings.penetration_tol)
+    return TrackRun(metrics, res, ctrl, hy)
+
+
+def evaluate(reference: Reference, controller: str, plant: PlantSpec, res: SimResult | None,
+             ctrl, wall: float, error: str | None,
+             points: ca.Function | None = None, penetration_tol: float = 2e-3) -> RunMetrics:
+    """Metrics of a run (see the module docstring for ``landed``)."""
+    last = reference.phases[-1]
+    pe = ctrl.phase_errors() if isinstance(ctrl, PhaseTracker) else {}
+    max_err: dict[str, float | None] = {}
+    rms_err: dict[str, float | None] = {}
+    for ph in reference.phases:
+        v = pe.get(ph.name)
+        if v is None or v["dx"].shape[0] == 0:
+            max_err[ph.name] = rms_err[ph.name] = None
+            continue
+        dq = v["dx"][:, : ph.n]
+        max_err[ph.name] = float(np.max(np.abs(dq)))
+        rms_err[ph.name] = float(np.sqrt(np.mean(dq**2)))
+    if isinstance(ctrl, OpenLoopController) and res is not None:
+        max_err, rms_err = _clock_errors(reference, res)
+    landed, landing_error, pen, final_mode, status, events = False, None, math.nan, "", "error", []
+    if res is not None:
+        points = points or points_function(reference)
+        pen = max_penetration(res, reference, points)
+        final_mode, status = res.mode[-1], res.status
+        events = [(float(e.t), e.name) for e in res.events]
+        chain, surface = last.mode.contacts[0] if last.mode.contacts else (None, None)
+        touch = [e for e in res.events
+                 if e.kind == "touchdown" and chain is not None
+                 and e.name.startswith(f"touchdown:{chain}:")
+                 and last.mode.label in (e.mode_after,)]
+        if touch:
+            e = touch[-1]
+            o = CHAIN_OFFSET[chain]
+            landing_error = float(np.linalg.norm(e.x_minus[o: o + 2] - last.anchor))
+        landed = bool(touch) and final_mode == last.label and pen <= penetration_tol \
+            and res.status == "t_final"
+    return RunMetrics(
+        seed=int(plant.seed), controller=controller, landed=landed,
+        landing_error_m=landing_error, max_tracking_error=max_err, rms_tracking_error=rms_err,
+        saturation_fraction=float(ctrl.saturation_fraction),
+        criterion=tracking_criterion(pe) if pe else math.nan,
+        final_mode=final_mode, status=status, events=events,
+        max_penetration_m=float(pen),
+        realtime_factor=(float(res.t[-1] - res.t[0]) / wall) if res is not None else 0.0,
+        wall_time_s=wall, mass_factors=plant.mass_factors().tolist(), error=error)
+
+
+def _clock_errors(reference: Reference, res: SimResult):
+    """Open loop: view-position errors against the reference at the same clock time."""
+    max_err, rms_err = {}, {}
+    for ph in reference.phases:
+        sel = (res.t >= ph.t_start) & (res.t <= ph.t_start + ph.duration)
+        vm = reference.maps[ph.view.name]
+        errs = []
+        for i in np.nonzero(sel)[0]:
+            xv, _ = vm(res.x[i, :12], res.x[i, 12:])
+            k = ph.index(res.t[i] - ph.t_start)
+            errs.append(xv[: ph.n] - ph.x[k, : ph.n])
+        if errs:
+            e = np.array(errs)
+            max_err[ph.name] = float(np.max(np.abs(e)))
+            rms_err[ph.name] = float(np.sqrt(np.mean(e**2)))
+        else:
+            max_err[ph.name] = rms_err[ph.name] = None
+    return max_err, rms_err
