@@ -5,14 +5,22 @@ from __future__ import annotations
 import math
 import shutil
 
+import casadi as ca
 import numpy as np
 import pytest
 
 from catjump_opt.errors import ConfigError
 from catjump_opt.model.coordinates import build_view
 from catjump_opt.params import ChainParams, RobotParams
-from catjump_opt.sim import ControlSchedule, IntegratorOptions, Simulator
-from catjump_opt.sim.benchmark import MODE, robot_speed_benchmark, standing_state, static_torques
+from catjump_opt.sim import (
+    ControlSchedule,
+    Guard,
+    HybridSystem,
+    IntegratorOptions,
+    Mode,
+    Simulator,
+)
+from catjump_opt.sim.benchmark import robot_speed_benchmark
 from catjump_opt.sim.robot import build_robot_hybrid
 
 
@@ -30,18 +38,22 @@ def test_benchmark_scenario_runs_at_fixed_rate_without_events_or_drift():
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="JIT needs a C compiler")
 def test_jit_step_gives_the_same_trajectory(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # nothing may land in the working directory either
-    hy = build_robot_hybrid()
-    x0 = standing_state(hy)
-    tau = static_torques(hy, x0) + 0.05  # unbalanced: the robot moves
+    xs = ca.SX.sym("x", 2)
+    us = ca.SX.sym("u", 1)
+    f = ca.Function("pend", [xs, us], [ca.vertcat(xs[1], -9.81 / 0.5 * ca.sin(xs[0]) + us[0])])
+    g = ca.Function("g", [xs, us], [xs[0]])
+    sys_ = HybridSystem((Mode("swing", f, (Guard("cross", g, 0),)),), 2, 1)
 
     def run(jit):
         opts = IntegratorOptions(method="rk4", jit=jit, jit_dir=str(tmp_path))
-        return Simulator(hy.system, opts).run(
-            x0, MODE, (0.0, 0.03), lambda t, x, m: tau, ControlSchedule.zoh(1000))
+        return Simulator(sys_, opts).run(np.array([1.0, 0.0]), "swing", (0.0, 2.0),
+                                         lambda t, x, m: np.array([0.1]),
+                                         ControlSchedule.zoh(200))
 
     a, b = run(False), run(True)
-    assert np.abs(a.x_final - x0).max() > 1e-5
+    assert len(a.events) >= 2
     np.testing.assert_allclose(b.x, a.x, atol=1e-12)
+    np.testing.assert_allclose([e.t for e in b.events], [e.t for e in a.events], atol=1e-12)
     built = [p.name for p in tmp_path.iterdir()]
     assert built and all(name.startswith("catjump_jit_") for name in built)
 

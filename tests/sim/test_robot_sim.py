@@ -108,8 +108,8 @@ def test_spinning_drop_touchdown_matches_brentq_on_dense_reintegration(hy, view)
     dqm = np.array([0.3, -0.2, 2.0, 1.5, -2.0, 1.0, -1.0, 2.0, -1.5])
     x0 = _state(view, CROUCH, dqm)
     x0[[1, 7]] += 0.15 - min(x0[1], x0[7])
-    res = Simulator(hy.system, TIGHT).run(x0, "flight", (0.0, 0.4),
-                                          schedule=ControlSchedule.continuous(0.005))
+    res = Simulator(hy.system, IntegratorOptions(method="rk4")).run(
+        x0, "flight", (0.0, 0.4), schedule=ControlSchedule.continuous(0.001))
     first = res.events[0]
     assert first.kind == "touchdown"
     chain = first.name.split(":")[1]
@@ -129,6 +129,8 @@ def test_impacts_lose_exactly_the_carnot_energy(hy, view):
     dqm = np.array([0.3, -0.2, 2.0, 1.5, -2.0, 1.0, -1.0, 2.0, -1.5])
     x0 = _state(view, CROUCH, dqm)
     x0[[1, 7]] += 0.15 - min(x0[1], x0[7])
+    # CVODES: joint rates reach ~150 rad/s in the collapse, too fast for RK4 at 1 ms to close
+    # the energy balance to 1e-8 (it leaves 4e-5 J)
     res = Simulator(hy.system, TIGHT).run(x0, "flight", (0.0, 0.3),
                                           schedule=ControlSchedule.continuous(0.005))
     impacts = res.events_of("touchdown")
