@@ -1,0 +1,116 @@
+"""``catjump track RUN_DIR --controller open-loop|tvlqr|ilc --out DIR``: follow a solved jump.
+
+Writes ``simulation.csv`` (one run: the nominal seed's run, or the last ILC trial),
+``tracking.json`` (metrics per run, ILC criterion per trial, Monte Carlo success rate) and
+``tracking.png`` (reference against simulation; ``ilc_criterion.png`` for ILC).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+
+def register(sub) -> None:
+    p = sub.add_parser("track", help="follow a solved jump in the hybrid simulator",
+                       description="Simulate a solved run under open-loop, TVLQR or TVLQR+ILC "
+                                   "control, with mass mismatch, disturbances and noise.")
+    p.add_argument("run_dir", help="run folder written by `catjump solve`")
+    p.add_argument("--controller", default="tvlqr",
+                   choices=("open-loop", "feedforward", "tvlqr", "ilc"))
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--mass-error", type=float, default=0.0,
+                   help="link masses scaled by seeded factors within ±this (e.g. 0.1)")
+    p.add_argument("--disturbance", type=float, default=0.0, metavar="BOUND",
+                   help="bound of seeded piecewise-constant disturbance torques [N·m]")
+    p.add_argument("--noise", type=float, default=0.0, metavar="STD",
+                   help="sensor noise std on positions [m, rad] (velocities ×10)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--trials", type=int, default=10, help="ILC trials")
+    p.add_argument("--runs", type=int, default=1, help="Monte Carlo runs (seeds seed..)")
+    p.add_argument("--q-pos", type=float, default=None, help="TVLQR position weight")
+    p.add_argument("--q-vel", type=float, default=None, help="TVLQR velocity weight")
+    p.add_argument("--r", type=float, default=None, help="TVLQR torque weight")
+    p.add_argument("--ilc-gain", type=float, default=0.5)
+    p.add_argument("--executor", choices=("serial", "dask"), default="serial",
+                   help="Monte Carlo executor (dask needs catjump_opt.sweep and distributed)")
+    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--no-plots", action="store_true")
+    p.set_defaults(func=run)
+
+
+def _executor(args):
+    if args.executor == "serial":
+        return None
+    try:
+        from catjump_opt.sweep.executor import make_executor
+    except ImportError as e:
+        from catjump_opt.errors import ConfigError
+
+        raise ConfigError("--executor", f"dask executor unavailable: {e}") from None
+    return make_executor(workers=args.workers)
+
+
+def run(args) -> int:
+    from catjump_opt.control.trial_ilc import ILCOptions
+    from catjump_opt.control.tvlqr import TVLQRWeights
+    from catjump_opt.errors import ConfigError
+    from catjump_opt.io import write_json
+    from catjump_opt.track.plant import PlantSpec
+    from catjump_opt.track.session import TrackSession
+
+    if args.runs < 1:
+        raise ConfigError("--runs", f"must be >= 1, got {args.runs}")
+    if args.controller == "ilc" and args.runs > 1:
+        raise ConfigError("--runs", "ILC learns on one plant; use --runs with open-loop/tvlqr")
+    w = {k: v for k, v in (("q_pos", args.q_pos), ("q_vel", args.q_vel), ("r", args.r))
+         if v is not None}
+    weights = TVLQRWeights(**w) if w else TVLQRWeights()
+    plant = PlantSpec(mass_error=args.mass_error, disturbance=args.disturbance,
+                      noise=args.noise, seed=args.seed)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    session = TrackSession.load(args.run_dir, weights)
+    report: dict = {"run_dir": str(args.run_dir), "controller": args.controller,
+                    "plant": plant.__dict__, "weights": weights.__dict__}
+    if args.controller == "ilc":
+        hist, last = session.ilc(plant, ILCOptions(gain=args.ilc_gain, trials=args.trials))
+        report["criterion"] = hist.criterion
+        report["runs"] = [m for m in hist.trials]
+        report["criterion_ratio"] = hist.criterion[-1] / hist.criterion[0]
+        sim_run = last
+    else:
+        first = session.run(args.controller, plant)
+        runs = [first.metrics.to_dict()]
+        if args.runs > 1:
+            more, _ = session.monte_carlo(args.controller, plant, range(args.seed + 1,
+                                                                        args.seed + args.runs),
+                                          executor=_executor(args))
+            runs += more
+        report["runs"] = runs
+        report["success_rate"] = sum(bool(r.get("landed")) for r in runs) / len(runs)
+        sim_run = first
+    report["wall_time_s"] = time.perf_counter() - t0
+    if sim_run.result is not None:
+        session.write_simulation(out / "simulation.csv", sim_run)
+    write_json(out / "tracking.json", report)
+    if not args.no_plots and sim_run.result is not None:
+        from catjump_opt.track.plots import plot_criterion, plot_tracking
+
+        plot_tracking(args.run_dir, out / "simulation.csv", session.reference.env,
+                      out / "tracking.png", title=f"{args.controller}, seed {args.seed}")
+        if args.controller == "ilc":
+            plot_criterion(report["criterion"], out / "ilc_criterion.png")
+    m = sim_run.metrics
+    print(f"catjump track {args.run_dir}: {args.controller}, landed={m.landed}, "
+          f"landing error={m.landing_error_m}, saturation={m.saturation_fraction:.3f}, "
+          f"realtime x{m.realtime_factor:.1f}")
+    if "success_rate" in report and args.runs > 1:
+        print(f"success rate {report['success_rate']:.3f} over {args.runs} runs")
+    if "criterion" in report:
+        print("criterion per trial: " + ", ".join(f"{c:.3g}" for c in report["criterion"]))
+    print(f"wrote {out}/tracking.json" + ("" if sim_run.result is None else ", simulation.csv"),
+          file=sys.stdout)
+    return 0
