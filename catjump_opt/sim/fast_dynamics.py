@@ -21,7 +21,6 @@ The same factorisations give the impact map / velocity projection
 from __future__ import annotations
 
 import casadi as ca
-import numpy as np
 
 from catjump_opt.model.contact import ContactMode
 from catjump_opt.model.robot import RobotModel
@@ -152,13 +151,3 @@ def projection_sx(model: RobotModel, mode: ContactMode, residual, n_iter: int = 
     M = model.M(q)
     dq, _ = kernels(M, J, M @ dq, ca.SX.zeros(J.shape[0], 1))
     return ca.Function(f"project_sx_{mode.ident}", [x], [ca.vertcat(q, dq)])
-
-
-def max_abs_difference(f1: ca.Function, f2: ca.Function, args: list[np.ndarray]) -> float:
-    """Largest absolute difference of all outputs of two Functions at ``args`` (testing aid)."""
-    a = f1(*args)
-    b = f2(*args)
-    a = a if isinstance(a, (list, tuple)) else [a]
-    b = b if isinstance(b, (list, tuple)) else [b]
-    return max(float(np.max(np.abs(np.array(u) - np.array(v)), initial=0.0))
-               for u, v in zip(a, b, strict=True))

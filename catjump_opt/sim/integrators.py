@@ -173,6 +173,7 @@ class Stepper:
             outs += [ca.vec(guard_fn(x0, uu)), ca.vec(guard_fn(xf, uu))]
         else:
             outs += [ca.MX(0, 1), ca.MX(0, 1)]
+        outs = [ca.densify(o) for o in outs]  # FastCall needs dense buffers
         fopts: dict = {"cse": True}
         step = ca.Function(f"step_{safe}", [x0, uu, hh], outs, fopts)
         if options.method == "rk4":
@@ -265,4 +266,4 @@ def stack_guards(guards, nx: int, nu: int, name: str) -> ca.Function | None:
             raise ConfigError(f"guard[{g.name}].fn", f"must return a scalar, got {out.shape}")
         vals.append(out)
     safe = "".join(c if c.isalnum() else "_" for c in name)
-    return ca.Function(f"guards_{safe}", [x, u], [ca.vertcat(*vals)], {"cse": True})
+    return ca.Function(f"guards_{safe}", [x, u], [ca.densify(ca.vertcat(*vals))], {"cse": True})

@@ -8,14 +8,15 @@ import pytest
 
 from catjump_opt.model.coordinates import build_view
 from catjump_opt.model.robot import build_robot_model
-from catjump_opt.sim.fast_dynamics import (
-    chol,
-    chol_solve,
-    forward_dynamics_sx,
-    impact_sx,
-    max_abs_difference,
-)
+from catjump_opt.sim.fast_dynamics import chol, chol_solve, forward_dynamics_sx, impact_sx
 from catjump_opt.sim.robot import all_contact_modes
+
+
+def max_abs_difference(f1: ca.Function, f2: ca.Function, args: list) -> float:
+    """Largest absolute difference of all outputs of two Functions at ``args``."""
+    a, b = f1.call(args), f2.call(args)
+    return max(float(np.max(np.abs(np.array(u) - np.array(v)), initial=0.0))
+               for u, v in zip(a, b, strict=True))
 
 
 def test_symbolic_cholesky_solves_spd_systems():
