@@ -15,6 +15,16 @@ import argparse
 from pathlib import Path
 
 
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
+    return n
+
+
 def _run(args: argparse.Namespace) -> int:
     from catjump_opt.sweep.engine import run_sweep
     from catjump_opt.sweep.executor import make_executor
@@ -55,7 +65,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="output folder (results.csv, runs/, figure)")
     p.add_argument("--scheduler", metavar="ADDRESS", default=None,
                    help="Dask scheduler of an existing cluster, e.g. tcp://host:8786")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--workers", type=_positive_int, default=None,
                    help="local worker processes (default: one per core)")
     p.add_argument("--serial", action="store_true", help="no Dask: solve in this process")
     p.add_argument("--no-warm", action="store_true", help="cold-start every point")

@@ -126,7 +126,7 @@ class DaskExecutor:
         else:
             n = self.workers or os.cpu_count() or 1
             self._cluster = distributed.LocalCluster(
-                n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                 silence_logs=logging.ERROR if self.quiet else logging.WARNING)
             self._client = distributed.Client(self._cluster)
         return self

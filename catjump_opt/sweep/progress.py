@@ -51,9 +51,11 @@ class Progress:
         if self._bar is not None:
             self._bar.set_postfix(failed=self.failed, remaining=self.remaining)
             self._bar.update(1)
-        else:
+        elif getattr(self.stream, "isatty", lambda: False)():
             end = "\n" if self.remaining == 0 else ""
             print("\r" + self.text(), end=end, file=self.stream, flush=True)
+        else:  # a log file: one line per point
+            print(self.text(), file=self.stream, flush=True)
 
     def close(self) -> None:
         if self._bar is not None:

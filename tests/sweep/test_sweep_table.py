@@ -41,3 +41,18 @@ def test_header_mismatch_and_clashing_names(tmp_path):
         ResultsTable(tmp_path / "r.csv", columns_for(["y"])).read()
     with pytest.raises(CatjumpError, match="clash"):
         columns_for(["status"])
+
+
+def test_progress_counts_and_plain_lines():
+    import io
+
+    from catjump_opt.sweep.progress import Progress
+
+    buf = io.StringIO()
+    p = Progress(3, stream=buf)
+    p._bar = None  # the plain-line fallback, whether tqdm is installed or not
+    p.update(failed=False)
+    p.update(failed=True)
+    assert (p.done, p.failed, p.remaining) == (2, 1, 1)
+    assert buf.getvalue().splitlines() == ["sweep: 1/3 done, 0 failed, 2 remaining",
+                                           "sweep: 2/3 done, 1 failed, 1 remaining"]
