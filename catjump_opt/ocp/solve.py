@@ -7,6 +7,7 @@ violation named by phase, node and constraint.  Bad specifications raise ``Confi
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -129,6 +130,9 @@ class SolveResult:
     transcription : Transcription
     phases : dict of phase name -> PhaseSolution
     p_names : dict of phase name -> tuple of str
+    evaluations : dict of str -> (int, float)
+        Per CasADi function of the solver (``nlp_f``, ``nlp_g``, ``nlp_grad_f``,
+        ``nlp_jac_g``, ``nlp_hess_l``): number of calls and total wall time in s.
     """
 
     status: str
@@ -152,6 +156,7 @@ class SolveResult:
     transcription: Any
     phases: dict[str, PhaseSolution] = field(repr=False)
     p_names: dict[str, tuple[str, ...]] = field(repr=False)
+    evaluations: dict[str, tuple[int, float]] = field(default_factory=dict, repr=False)
 
     def summary(self) -> dict[str, Any]:
         """Plain scalars, strings and dicts (JSON-ready) describing the outcome."""
@@ -363,9 +368,13 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     solve_time = time.perf_counter() - t_start - setup_time
     eval_time = sum(float(v) for k, v in stats.items() if k.startswith("t_wall_nlp_"))
     cb_time = float(stats.get("t_wall_callback_fun", 0.0))
-    return _package(nlp, x_opt, lam_x, lam_g, status, success,
-                    int(stats.get("iter_count", 0)), solve_time, eval_time, cb_time,
-                    nlp.build_time_s + setup_time)
+    evals = {k[len("t_wall_"):]: (int(stats.get("n_call_" + k[len("t_wall_"):], 0)),
+                                  float(v))
+             for k, v in stats.items() if k.startswith("t_wall_nlp_")}
+    res = _package(nlp, x_opt, lam_x, lam_g, status, success,
+                   int(stats.get("iter_count", 0)), solve_time, eval_time, cb_time,
+                   nlp.build_time_s + setup_time)
+    return dataclasses.replace(res, evaluations=evals)
 
 
 def _package(nlp: NLP, x_opt: np.ndarray, lam_x: np.ndarray, lam_g: np.ndarray, status: str,

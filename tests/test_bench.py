@@ -1,0 +1,81 @@
+"""``catjump bench`` on a tiny problem: the printed table and the JSON carry every field.
+
+No timing assertions; the figures that are not timings are checked against independent
+knowledge (the NLP size from the mesh, the roof shift of the warm re-solve, the baseline's
+trapezoidal size).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from catjump_opt.bench import QUICK_DIVISOR, with_intervals, with_roof
+from catjump_opt.cli import main
+from catjump_opt.config import load_config
+from catjump_opt.errors import ConfigError
+
+CONFIG = Path(__file__).resolve().parents[1] / "problems" / "wall_roof_jump.toml"
+
+
+def test_interval_and_roof_variants():
+    cfg = load_config(CONFIG)
+    q = with_intervals(cfg, divisor=QUICK_DIVISOR)
+    assert [p.intervals for p in q.phases] == [3, 3, 2, 3, 2]  # 12/4, 12/4, 10/4, 12/4, 5/4
+    assert [p.intervals for p in with_intervals(cfg, factor=2).phases] == [24, 24, 20, 24, 10]
+    assert with_roof(cfg, 0.02).env.roof_y == pytest.approx(cfg.env.roof_y + 0.02)
+    assert cfg.env.roof_y == 0.5  # the original is untouched (frozen dataclasses)
+
+
+@pytest.mark.slow
+def test_bench_command_prints_every_field(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    rc = main(["bench", str(CONFIG), "--quick", "--warm", "--scaling", "--factors", "1,2",
+               "--baseline", "--max-iter", "3", "--json", str(out)])
+    assert rc in (0, 1)  # 3 iterations do not converge: exit 1 is the failed-solve code
+    text = capsys.readouterr().out
+    for label in ("NLP variables", "NLP constraints", "build: model + guess [s]",
+                  "build: NLP + solver setup [s]", "Ipopt iterations", "solve wall time [s]",
+                  "time per iteration [ms]", "function evaluation [s]", "Ipopt internals [s]",
+                  "eval f ", "eval g ", "eval grad_f", "eval jac_g", "eval hess_l",
+                  "max constraint violation", "peak memory [MB]",
+                  "warm re-solve (roof +0.02 m)", "mesh refinement", "baseline (Opti",
+                  "baseline / cold total time"):
+        assert label in text, label
+    data = json.loads(out.read_text())
+    cold = data["cold"]
+    # NLP size of Hermite-Simpson from the mesh, derived independently of the builder:
+    # stance phases (pinned view, 7 coordinates): x 14, u 6, z 7, p 2; flights (9): x 18, u 6,
+    # z 9; every phase has 2N+1 state points and 2N+1 u/z points, plus T; impacts add 2 w.
+    sizes = {"stance": (14, 6, 7, 2), "flight": (18, 6, 9, 0)}
+    kinds = ["stance", "flight", "stance", "flight", "stance"]
+    n_int = [3, 3, 2, 3, 2]
+    n_var = sum((nx + nu + nz) * (2 * n + 1) + np_ + 1
+                for k, n in zip(kinds, n_int, strict=True)
+                for nx, nu, nz, np_ in [sizes[k]]) + 2 * 2
+    assert cold["n_var"] == n_var
+    assert cold["n_intervals"] == sum(n_int)
+    assert cold["iterations"] == 3
+    assert set(cold["evaluations"]) >= {"f", "g", "grad_f", "jac_g", "hess_l"}
+    assert all(cold["evaluations"][k]["calls"] >= 1 for k in ("f", "g", "jac_g", "hess_l"))
+    assert data["warm"]["n_var"] == n_var
+    assert [s["label"] for s in data["scaling"]] == ["1x", "2x"]
+    assert data["scaling"][1]["n_intervals"] == 2 * sum(n_int)
+    # trapezoidal baseline on the same state points: the same number of variables
+    assert data["baseline"]["n_var"] == n_var
+    assert data["baseline_ratio"] > 0
+
+
+def test_bench_rejects_bad_factors(capsys):
+    with pytest.raises(SystemExit):
+        main(["bench", "--factors", "0,2"])
+    assert "factors" in capsys.readouterr().err
+
+
+def test_run_bench_rejects_bad_factor_values():
+    from catjump_opt.bench import run_bench
+
+    with pytest.raises(ConfigError, match="factors"):
+        run_bench(CONFIG, quick=True, factors=(0,))
