@@ -67,8 +67,11 @@ class RunOptions:
         with ``stop_when`` callables or when a disturbance switches between control samples.
     guard_zero_tol : float
         Re-arming hysteresis: a guard whose value is within this of zero when a mode is entered
-        (e.g. the gap of a toe that has just lifted off) cannot fire until it has left zero by
-        more than this on its untriggered side; prevents spurious zero-velocity re-contacts.
+        (e.g. the gap of a toe that has just lifted off) is disarmed: it fires only once it has
+        gone past ``-guard_zero_tol`` (direction -1; ``+tol`` for +1) - a genuine crossing that
+        started on the surface - and is re-armed (normal zero crossing) once it has left zero by
+        more than this on its untriggered side.  Prevents spurious zero-velocity re-contacts
+        without hiding a toe that sinks into a surface right after a lift-off.
     max_state_norm : float
         A state with a larger Euclidean norm counts as diverged.
     """
@@ -319,17 +322,24 @@ class Simulator:
                                                        d > 0 and gv > tol):
                         event = (0.0, i, x.copy())
                         break
+            if armed.all():
+                off, can = _NO_OFFSET, armed
+            else:  # a disarmed guard fires when it leaves the zero band on its triggered side
+                off = np.where(armed, 0.0, -opts.guard_zero_tol * rt.directions)
+                can = armed | (rt.directions != 0)
             if event is None and g_prev is not None and g_start.size:
                 # an input jump at t may move an input-dependent guard across zero
-                jumped = [i for i in crossed_any(g_prev, g_start, rt.direction_list)
-                          if armed[i]]
+                jumped = [i for i in crossed_any(g_prev + off, g_start + off, rt.direction_list)
+                          if can[i]]
                 if len(jumped):
                     event = (0.0, int(jumped[0]), x.copy())
             if event is None and g1.size:
-                fired = [i for i in crossed_any(g_start, g1, rt.direction_list) if armed[i]]
+                fired = [i for i in crossed_any(g_start + off, g1 + off, rt.direction_list)
+                         if can[i]]
                 if len(fired):
-                    s_best, i_best, n_loc = self._locate(rt, x, u, h, g_start, g1, fired, t,
-                                                         opts)
+                    offs = np.broadcast_to(off, g1.shape)
+                    s_best, i_best, n_loc = self._locate(rt, x, u, h, g_start + offs,
+                                                         g1 + offs, fired, t, opts, offs)
                     xe, _, _ = self._step(rt, x, u, s_best, t, opts)
                     n_calls += n_loc + 1
                     event = (s_best, i_best, xe)
@@ -348,7 +358,11 @@ class Simulator:
                     status, message = "terminal_event", f"terminal guard {guard.name!r}"
                     t = te
                     break
-                res = guard.reset(xe, u) if guard.reset is not None else Reset(xe.copy())
+                try:
+                    res = guard.reset(xe, u) if guard.reset is not None else Reset(xe.copy())
+                except SimulationError as e:
+                    raise SimulationError(f"{e} (reset of {guard.name!r} at t={te:.9g} s in "
+                                          f"mode {rt.mode.name!r})") from e
                 new_mode = res.mode or guard.next_mode or rt.mode.name
                 xp = np.array(res.x, dtype=float).reshape(-1)  # a copy
                 self._check_state(xp, te, new_mode, opts)
@@ -430,11 +444,12 @@ class Simulator:
 
     def _locate(self, rt: _ModeRuntime, x: np.ndarray, u: np.ndarray, h: float,
                 g0: np.ndarray, g1: np.ndarray, fired, t: float,
-                opts: RunOptions) -> tuple[float, int, int]:
+                opts: RunOptions, off: np.ndarray) -> tuple[float, int, int]:
+        """Earliest root among the fired guards; ``g0, g1`` already include ``off``."""
         best_s, best_i, n_total = math.inf, -1, 0
         for i in fired:
             def g_of_s(s: float, i: int = int(i)) -> float:
-                return float(self._step(rt, x, u, s, t, opts)[2][i])
+                return float(self._step(rt, x, u, s, t, opts)[2][i]) + float(off[i])
 
             s_hi = h
             # only search below the best time found so far
@@ -457,6 +472,9 @@ class Simulator:
         return best_s, best_i, n_total
 
 
+_NO_OFFSET = 0.0
+
+
 def _crossed_mask(g0: np.ndarray, g1: np.ndarray, directions: np.ndarray) -> np.ndarray:
     """Vectorised :func:`~catjump_opt.sim.events.crossed` (broadcasting)."""
     down = (g0 > 0.0) & (g1 <= 0.0)
@@ -477,11 +495,16 @@ def _scan_batch(Z: np.ndarray, G0: np.ndarray, G1: np.ndarray, g_prev: np.ndarra
     bad = ~(sq <= opts.max_state_norm**2)
     if G0.shape[1]:
         bad |= ~np.isfinite(G1).all(axis=1)
-        a = _armed(G1, directions[None, :], opts.guard_zero_tol)
-        armed_k = np.vstack([armed[None, :], armed[None, :] | np.logical_or.accumulate(a, 0)])
+        tol = opts.guard_zero_tol
+        a = _armed(G1, directions[None, :], tol)
+        armed_k = np.vstack([armed[None, :],
+                             armed[None, :] | np.logical_or.accumulate(a, 0)])[:n]
+        shift = np.where(directions < 0, tol, np.where(directions > 0, -tol, 0.0))
+        off = np.where(armed_k, 0.0, shift[None, :])
+        can = armed_k | (directions[None, :] != 0)
         prev = np.vstack([g_prev[None, :], G1[:-1]])
-        hit = (_crossed_mask(prev, G0, directions[None, :])
-               | _crossed_mask(G0, G1, directions[None, :])) & armed_k[:n]
+        hit = (_crossed_mask(prev + off, G0 + off, directions[None, :])
+               | _crossed_mask(G0 + off, G1 + off, directions[None, :])) & can
         bad |= hit.any(axis=1)
     idx = np.flatnonzero(bad)
     return int(idx[0]) if idx.size else n

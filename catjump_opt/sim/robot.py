@@ -12,8 +12,10 @@ Events (the paper's switching rule, section 2.2):
   block clearance, direction -1); the face is the one whose term is active at the crossing
   (wall if ``x_c - wall_x >= y_c - roof_y``, otherwise roof);
 * the reset of a touchdown is the model's perfectly inelastic impact map into the new mode
-  (eq. 17-19); afterwards every pinned toe whose normal force (with the held torque) is
-  negative is released at once (so an impact never leaves a pulling contact);
+  (eq. 17-19); the other toe joins the same impact if it is free, within ``SIMULTANEOUS_GAP``
+  of a surface and approaching it (a symmetric landing, which one-at-a-time events would miss);
+  afterwards every pinned toe whose normal force (with the held torque) is negative is
+  released at once (so an impact never leaves a pulling contact);
 * lift-off of a pinned toe: guard = its normal force ``f_n = -lambda_v . n`` (direction -1,
   reaching zero); the reset is the identity;
 * optionally (``friction_check=True``) a terminal slip guard on the friction-cone margin.
@@ -38,7 +40,7 @@ from types import MappingProxyType
 import casadi as ca
 import numpy as np
 
-from catjump_opt.errors import ConfigError
+from catjump_opt.errors import ConfigError, SimulationError
 from catjump_opt.model.contact import CHAINS, ContactMode, surface_normal, surface_tangent
 from catjump_opt.model.robot import CHAIN_OFFSET, RobotModel, build_robot_model
 from catjump_opt.params import SURFACES, Environment, RobotParams
@@ -319,10 +321,38 @@ def _world_impulses(cm: ContactMode, Lam_v: np.ndarray) -> np.ndarray:
     return out
 
 
+#: A free toe within this distance of a surface [m] and approaching it when another toe
+#: touches down is taken into the same impact (simultaneous contact).
+SIMULTANEOUS_GAP = 1e-8
+
+
+def _contact_of(x: np.ndarray, chain: str, env: Environment) -> str | None:
+    """Surface that free toe ``chain`` is touching (within ``SIMULTANEOUS_GAP``) and approaching.
+
+    ``None`` if it is clear of every surface or moving away.
+    """
+    o = CHAIN_OFFSET[chain]
+    px, py, vx, vy = x[o], x[o + 1], x[NQ + o], x[NQ + o + 1]
+    if py - env.floor_y <= SIMULTANEOUS_GAP and vy < 0 and px > env.wall_x:
+        return "floor"
+    a, b = px - env.wall_x, py - env.roof_y
+    if max(a, b) <= SIMULTANEOUS_GAP:
+        if a >= b and vx < 0:
+            return "wall"
+        if b > a and vy < 0:
+            return "roof"
+    return None
+
+
 def _touchdown_reset(model: RobotModel, fns: dict, before: ContactMode, chain: str,
                      surface: str | None):
-    """Reset of a touchdown of toe ``chain``; ``surface=None``: wall or roof by the active face."""
+    """Reset of a touchdown of toe ``chain``; ``surface=None``: wall or roof by the active face.
+
+    The other toe joins the impact if it is free, touching a surface and approaching it at the
+    same instant (a symmetric landing); then every pinned toe that would pull is released.
+    """
     env = model.env
+    other = "R" if chain == "F" else "F"
 
     def reset(xm: np.ndarray, u: np.ndarray) -> Reset:
         o = CHAIN_OFFSET[chain]
@@ -330,18 +360,39 @@ def _touchdown_reset(model: RobotModel, fns: dict, before: ContactMode, chain: s
         if s is None:
             s = "wall" if xm[o] - env.wall_x >= xm[o + 1] - env.roof_y else "roof"
         after = before.with_contact(chain, s)
+        if after.surface(other) is None:
+            s_other = _contact_of(xm, other, env)
+            if s_other is not None:
+                after = after.with_contact(other, s_other)
         dqp, _, Lam_v = (np.array(v).ravel() for v in fns["impact"][after](xm[:NQ], xm[NQ:]))
         impulse = _world_impulses(after, Lam_v)
         xp = np.concatenate([xm[:NQ], dqp])
         # the paper's rule at once: a pinned toe that would pull lifts off
+        released: dict[str, str] = {}
         for _ in range(2):
             lam_v = np.array(fns["fd"][after](xp[:NQ], xp[NQ:], u)[2]).ravel()
-            pulling = [c for i, (c, sf) in enumerate(after.contacts)
+            pulling = [(c, sf) for i, (c, sf) in enumerate(after.contacts)
                        if -np.dot(lam_v[2 * i: 2 * i + 2], surface_normal(sf)) < 0.0]
             if not pulling:
                 break
-            for c in pulling:
+            for c, sf in pulling:
                 after = after.with_contact(c, None)
+                released[c] = sf
+        if released:
+            # a released toe sits on its surface with no normal velocity: it must not
+            # accelerate into it, otherwise no contact set is consistent (it would have to pull
+            # to stay, and sinks when free) - a limit of the no-slip contact model
+            ddq = np.array(fns["fd"][after](xp[:NQ], xp[NQ:], u)[0]).ravel()
+            for c, sf in released.items():
+                oc = CHAIN_OFFSET[c]
+                n = np.array(surface_normal(sf))
+                v_n = float(n @ xp[NQ + oc: NQ + oc + 2])
+                a_n = float(n @ ddq[oc: oc + 2])
+                if v_n <= 1e-9 and a_n < 0.0:
+                    raise SimulationError(
+                        f"no consistent contact set after touchdown:{chain}: toe {c} on the "
+                        f"{sf} would have to pull to stay pinned (no-slip contacts) and "
+                        f"accelerates into the {sf} when free (a_n = {a_n:.3g} m/s^2)")
         return Reset(xp, impulse, after.label)
 
     return reset

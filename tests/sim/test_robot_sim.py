@@ -15,7 +15,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from catjump_opt.errors import ConfigError
+from catjump_opt.errors import ConfigError, SimulationError
 from catjump_opt.model.contact import ContactMode
 from catjump_opt.model.coordinates import build_view
 from catjump_opt.params import ChainParams, RobotParams
@@ -109,7 +109,7 @@ def test_spinning_drop_touchdown_matches_brentq_on_dense_reintegration(hy, view)
     x0 = _state(view, CROUCH, dqm)
     x0[[1, 7]] += 0.15 - min(x0[1], x0[7])
     res = Simulator(hy.system, IntegratorOptions(method="rk4")).run(
-        x0, "flight", (0.0, 0.4), schedule=ControlSchedule.continuous(0.001))
+        x0, "flight", (0.0, 0.2), schedule=ControlSchedule.continuous(0.001))
     first = res.events[0]
     assert first.kind == "touchdown"
     chain = first.name.split(":")[1]
@@ -199,8 +199,10 @@ def test_liftoff_fires_when_the_normal_force_reaches_zero(hy, view):
     tau = _static_torques(hy.model, x0[:12], hy.contact_mode(mode))
     tau = tau + np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0])  # unbalanced: it tips, a toe unloads
     assert min(hy.normal_forces(x0, tau, mode).values()) > 0  # both toes push at the start
+    # (stop before t = 0.173 s, where this passive no-slip scenario runs out of consistent
+    # contact sets: see test_symmetric_landing_pins_both_toes_in_one_impact)
     res = Simulator(hy.system, IntegratorOptions(method="rk4")).run(
-        x0, mode, (0.0, 0.3), controller=lambda t, x, m: tau,
+        x0, mode, (0.0, 0.17), controller=lambda t, x, m: tau,
         schedule=ControlSchedule.zoh(1000))
     lifts = res.events_of("liftoff")
     assert lifts and lifts[0].name == "liftoff:F:floor" and lifts[0].mode_after == "R:floor"
@@ -243,8 +245,6 @@ def test_mass_mismatch_plant_is_simulated(view):
 
 
 def test_robot_nan_torque_raises_with_mode(hy, view):
-    from catjump_opt.errors import SimulationError
-
     x0 = _state(view, CROUCH, np.zeros(9))
     x0[[1, 7]] += 0.2
     with pytest.raises(SimulationError, match="'flight'"):
@@ -381,3 +381,23 @@ def test_projection_keeps_drift_at_round_off_where_raw_rk4_drifts():
         worst[proj] = max(max(hy_p.drift(x, m)) for x, m in zip(r.x, r.mode, strict=True))
     assert worst[True] < 1e-12
     assert worst[False] > 1e-9  # RK4 at 1 ms alone violates the constraints measurably
+
+
+def test_symmetric_landing_pins_both_toes_in_one_impact(hy, view):
+    # a mirror-symmetric posture falling flat: both toes reach the floor at the same instant
+    qm = np.array([0.3, 0.0, np.pi, -1.2, 1.6, -1.0, 1.2, -1.6, 1.0])
+    x0 = _state(view, qm, np.zeros(9))
+    assert abs(x0[1] - x0[7]) < 1e-12
+    x0[[1, 7]] += 0.05 - x0[1]
+    t_exp = math.sqrt(2 * 0.05 / UNDAMPED.g)
+    sim = Simulator(hy.system, IntegratorOptions(method="rk4"))
+    res = sim.run(x0, "flight", (0.0, t_exp + 0.01), schedule=ControlSchedule.zoh(1000))
+    td = res.events[0]
+    assert abs(td.t - t_exp) < 1e-6
+    assert td.mode_after == "F:floor+R:floor"
+    assert np.all(td.impulse[[1, 3]] > 0)  # both toes received a normal impulse
+    assert res.x[:, [1, 7]].min() > -1e-8  # no toe sinks into the floor
+    # the passive robot then collapses until no contact set is consistent (a toe would have to
+    # pull to stay, and sinks when released): a clear error instead of a silent penetration
+    with pytest.raises(SimulationError, match="no consistent contact set.*t=0.12"):
+        sim.run(x0, "flight", (0.0, 0.2), schedule=ControlSchedule.zoh(1000))
