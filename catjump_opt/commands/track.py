@@ -27,6 +27,8 @@ def register(sub) -> None:
     p.add_argument("--noise", type=float, default=0.0, metavar="STD",
                    help="sensor noise std on positions [m, rad] (velocities ×10)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--start-phase", default=None,
+                   help="follow the jump from this phase on (its first reference state)")
     p.add_argument("--trials", type=int, default=10, help="ILC trials")
     p.add_argument("--runs", type=int, default=1, help="Monte Carlo runs (seeds seed..)")
     p.add_argument("--q-pos", type=float, default=None, help="TVLQR position weight")
@@ -72,8 +74,9 @@ def run(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    session = TrackSession.load(args.run_dir, weights)
+    session = TrackSession.load(args.run_dir, weights, start_phase=args.start_phase)
     report: dict = {"run_dir": str(args.run_dir), "controller": args.controller,
+                    "start_phase": args.start_phase,
                     "plant": plant.__dict__, "weights": weights.__dict__}
     if args.controller == "ilc":
         hist, last = session.ilc(plant, ILCOptions(gain=args.ilc_gain, trials=args.trials))

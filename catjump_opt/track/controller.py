@@ -9,7 +9,8 @@
   current phase's law continues (counted in ``off_nominal_calls``).  Optional contact safeguard
   in a stance: the torque is changed by the least amount that keeps the predicted normal force
   (nominal model) at least ``min_normal_force`` until ``release_time`` before the reference
-  lift-off.  Torques saturate at ``±tau_max``; saturated calls are counted.
+  lift-off (throughout the last phase, the landing).  Torques saturate at ``±tau_max``;
+  saturated calls are counted.
 
 A controller object holds the state of one run (phase index, logs): build a new one per run.
 """
@@ -200,7 +201,8 @@ class PhaseTracker:
         ufb = -self.K[i][k] @ dx if self.K[i] is not None else np.zeros(6)
         u = ur + ufb
         ff = self.force_fn[i]
-        if ff is not None and s < ph.duration - self.opts.release_time:
+        last = i == len(phases) - 1  # the landing stance is never released
+        if ff is not None and (last or s < ph.duration - self.opts.release_time):
             f0, b = (np.array(v).ravel() for v in ff(xv, p))
             fn = float(f0[0] + b @ u)
             if fn < self.opts.min_normal_force and b @ b > 0:

@@ -37,11 +37,12 @@ class MonteCarloTask:
     plant: PlantSpec
     weights: TVLQRWeights = field(default_factory=TVLQRWeights)
     settings: RunSettings = field(default_factory=RunSettings)
+    start_phase: str | None = None
 
 
 def run_task(task: MonteCarloTask) -> dict[str, Any]:
     """Load the reference, design the gains (if needed) and run: the metrics as a dict."""
-    ref = load_reference(task.run_dir, task.settings.control_dt)
+    ref = load_reference(task.run_dir, task.settings.control_dt, task.start_phase)
     policy = design_tvlqr(ref, task.weights) if task.controller in ("tvlqr", "ilc") else None
     return run_tracking(ref, task.controller, task.plant, policy, task.settings).metrics.to_dict()
 

@@ -157,6 +157,9 @@ class Reference:
         Initial posture (redundant coordinates, at rest).
     maps : dict view name -> ViewMap
     run_dir : str
+    x_init : ndarray (24,)
+        Initial simulator state ``[q; dq]``: the first phase's first reference state (``[q0; 0]``
+        for a jump from rest).
     """
 
     phases: tuple[PhaseReference, ...]
@@ -166,6 +169,7 @@ class Reference:
     q0: np.ndarray
     maps: dict
     run_dir: str
+    x_init: np.ndarray
 
     @property
     def t_end(self) -> float:
@@ -174,8 +178,8 @@ class Reference:
 
     @property
     def x0(self) -> np.ndarray:
-        """Initial simulator state ``[q0; 0]`` (24,)."""
-        return np.concatenate([self.q0, np.zeros(12)])
+        """Initial simulator state (24,)."""
+        return self.x_init.copy()
 
     def phase_index(self, name: str) -> int:
         for i, p in enumerate(self.phases):
@@ -197,7 +201,7 @@ class Reference:
                                    p.dt, p.s, p.x, u)
             phases.append(p)
         return Reference(tuple(phases), self.params, self.env, self.tau_max, self.q0,
-                         self.maps, self.run_dir)
+                         self.maps, self.run_dir, self.x_init)
 
 
 def _mode_of(contact: str) -> ContactMode:
@@ -210,8 +214,13 @@ def _mode_of(contact: str) -> ContactMode:
     return ContactMode(**kw)
 
 
-def load_reference(run_dir: str | Path, dt: float = 1e-3) -> Reference:
+def load_reference(run_dir: str | Path, dt: float = 1e-3,
+                   start_phase: str | None = None) -> Reference:
     """Read a run folder and resample each phase on a grid of ``dt`` [s].
+
+    ``start_phase``: follow the jump from the start of that phase on (earlier phases are
+    dropped, the initial state is that phase's first reference state, times are shifted so the
+    first kept phase starts at ``t = 0``).
 
     Raises
     ------
@@ -274,4 +283,17 @@ def load_reference(run_dir: str | Path, dt: float = 1e-3) -> Reference:
                                      np.hstack([xq, xd]), uu))
     if not phases:
         raise CatjumpError(f"{run_dir}/trajectory.csv: no rows")
-    return Reference(tuple(phases), cfg.robot, cfg.env, tau_max, q0, maps, str(run_dir))
+    if start_phase is not None:
+        names = [p.name for p in phases]
+        if start_phase not in names:
+            raise ConfigError("start_phase", f"unknown phase {start_phase!r}; phases: {names}")
+        phases = phases[names.index(start_phase):]
+    first = phases[0]
+    q, dq = maps[first.view.name].to_redundant(first.x[0], first.anchor)
+    x_init = np.concatenate([q, dq])
+    if start_phase is not None:
+        t_shift = first.t_start
+        phases = [PhaseReference(p.name, p.view, p.mode, p.anchor, p.t_start - t_shift,
+                                 p.duration, p.dt, p.s, p.x, p.u) for p in phases]
+    return Reference(tuple(phases), cfg.robot, cfg.env, tau_max, q0, maps, str(run_dir),
+                     x_init)

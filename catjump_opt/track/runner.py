@@ -3,8 +3,8 @@
 The plant is :func:`catjump_opt.sim.robot.build_robot_hybrid` with the plant parameters of a
 :class:`~catjump_opt.track.plant.PlantSpec`; the controller is evaluated every
 ``control_dt`` and right after every event (``ControlSchedule.continuous``), integration is
-RK4 with ``max_step``.  The run lasts the reference plus ``t_extra`` seconds (the last phase's
-law holds the final posture).
+RK4 with ``max_step``.  The run lasts the reference plus ``t_extra`` seconds (default 0: the
+landing is judged at the end of the reference; afterwards the last law holds its final sample).
 
 Landing (``landed``): the run ends with the fore toe pinned on the roof and no other contact
 (mode ``F:roof`` — the last phase's mode), it touched the roof during the run, and no robot
@@ -60,7 +60,7 @@ class RunSettings:
 
     control_dt: float = 1e-3
     max_step: float = 5e-4
-    t_extra: float = 0.1
+    t_extra: float = 0.0
     penetration_tol: float = 2e-3
     tracker: TrackerOptions = field(default_factory=TrackerOptions)
     jit: bool = False

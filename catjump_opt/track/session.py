@@ -32,14 +32,17 @@ class TrackSession:
     policy: TVLQRPolicy
     weights: TVLQRWeights
     settings: RunSettings = field(default_factory=RunSettings)
+    start_phase: str | None = None
 
     @classmethod
     def load(cls, run_dir: str | Path, weights: TVLQRWeights | None = None,
-             settings: RunSettings | None = None) -> TrackSession:
+             settings: RunSettings | None = None,
+             start_phase: str | None = None) -> TrackSession:
+        """Read the run folder (from ``start_phase`` on) and design the TVLQR gains."""
         settings = settings or RunSettings()
         weights = weights or TVLQRWeights()
-        ref = load_reference(run_dir, settings.control_dt)
-        return cls(ref, design_tvlqr(ref, weights), weights, settings)
+        ref = load_reference(run_dir, settings.control_dt, start_phase)
+        return cls(ref, design_tvlqr(ref, weights), weights, settings, start_phase)
 
     def run(self, controller: str, plant: PlantSpec, reference: Reference | None = None,
             simulator=None) -> TrackRun:
@@ -66,7 +69,7 @@ class TrackSession:
                     executor=None) -> tuple[list[dict], float]:
         """Seeded runs (``plant`` with each seed) through ``executor`` (serial by default)."""
         tasks = [MonteCarloTask(self.reference.run_dir, controller, plant.with_seed(s),
-                                self.weights, self.settings) for s in seeds]
+                                self.weights, self.settings, self.start_phase) for s in seeds]
         if executor is None:
             def fn(task: MonteCarloTask) -> dict:
                 return self.run(task.controller, task.plant).metrics.to_dict()
