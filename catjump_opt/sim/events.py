@@ -99,3 +99,46 @@ def locate_root(
                 g_hi *= 0.5
             side = +1
     return s_lo, s_hi, n
+
+
+def crossed_mask(g0: np.ndarray, g1: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """Vectorised :func:`crossed` (broadcasting)."""
+    down = (g0 > 0.0) & (g1 <= 0.0)
+    up = (g0 < 0.0) & (g1 >= 0.0)
+    return np.where(directions < 0, down, np.where(directions > 0, up, down | up))
+
+
+def scan_batch(Z: np.ndarray, G0: np.ndarray, G1: np.ndarray, g_prev: np.ndarray,
+               armed: np.ndarray, directions: np.ndarray, max_state_norm: float,
+               tol: float) -> int:
+    """Number of leading periods of a batch that the single-step path would accept as is.
+
+    ``Z`` (n, nx + 1) states and times after each period, ``G0``/``G1`` (n, k) guards at each
+    period's start/end, ``g_prev`` (k,) guards before the batch, ``armed`` (k,) arming state.
+
+    A period is rejected (and everything after it) if its state is not finite or too large,
+    if a guard jumps across zero at its start (input change) or crosses inside it, with the
+    same arming rule as the single-step path.
+    """
+    n = Z.shape[0]
+    sq = np.einsum("ij,ij->i", Z[:, :-1], Z[:, :-1])
+    bad = ~(sq <= max_state_norm**2)
+    if G0.shape[1]:
+        bad |= ~np.isfinite(G1).all(axis=1)
+        a = armed_mask(G1, directions[None, :], tol)
+        armed_k = np.vstack([armed[None, :],
+                             armed[None, :] | np.logical_or.accumulate(a, 0)])[:n]
+        shift = np.where(directions < 0, tol, np.where(directions > 0, -tol, 0.0))
+        off = np.where(armed_k, 0.0, shift[None, :])
+        can = armed_k | (directions[None, :] != 0)
+        prev = np.vstack([g_prev[None, :], G1[:-1]])
+        hit = (crossed_mask(prev + off, G0 + off, directions[None, :])
+               | crossed_mask(G0 + off, G1 + off, directions[None, :])) & can
+        bad |= hit.any(axis=1)
+    idx = np.flatnonzero(bad)
+    return int(idx[0]) if idx.size else n
+
+
+def armed_mask(g: np.ndarray, directions: np.ndarray, tol: float) -> np.ndarray:
+    """Guards clearly on their untriggered side (boolean array)."""
+    return np.where(directions < 0, g > tol, np.where(directions > 0, g < -tol, np.abs(g) > tol))

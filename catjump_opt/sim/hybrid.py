@@ -38,7 +38,7 @@ from catjump_opt.sim.control import (
     zero_controller,
 )
 from catjump_opt.sim.disturbance import NoDisturbance
-from catjump_opt.sim.events import crossed_any, locate_root
+from catjump_opt.sim.events import armed_mask, crossed_any, locate_root, scan_batch
 from catjump_opt.sim.integrators import IntegratorOptions, Stepper, stack_guards
 from catjump_opt.sim.result import SimEvent, SimResult
 from catjump_opt.sim.system import Guard, HybridSystem, Mode, Reset
@@ -271,7 +271,8 @@ class Simulator:
                         np.r_[x, t], period, D.ravel(order="F"))
                     Z, U = Z.reshape(K, nx + 1), U.reshape(K, nu)
                     G0, G1 = G0.reshape(K, ng), G1.reshape(K, ng)
-                    k_ok = _scan_batch(Z, G0, G1, g_prev, armed, rt.directions, opts)
+                    k_ok = scan_batch(Z, G0, G1, g_prev, armed, rt.directions,
+                                       opts.max_state_norm, opts.guard_zero_tol)
                 except RuntimeError:  # redo period by period, which reports t and mode
                     k_ok = 0
                 n_calls += 1
@@ -288,7 +289,7 @@ class Simulator:
                     t = ts[-1]
                     g_prev = G1[k_ok - 1].copy()
                     armed = armed | np.logical_or.reduce(
-                        _armed(G1[:k_ok].T, rt.directions[:, None], opts.guard_zero_tol),
+                        armed_mask(G1[:k_ok].T, rt.directions[:, None], opts.guard_zero_tol),
                         axis=1)
                     u_ctrl = U[k_ok - 1] - D[:, k_ok - 1]
                     k_tick += k_ok
@@ -314,7 +315,7 @@ class Simulator:
             n_calls += 1
             event = None
             if armed is None:  # the run starts or a mode was just entered
-                armed = _armed(g_start, rt.directions, opts.guard_zero_tol)
+                armed = armed_mask(g_start, rt.directions, opts.guard_zero_tol)
                 tol = opts.guard_zero_tol
                 for i, (gv, d) in enumerate(zip(g_start.tolist(), rt.direction_list,
                                                 strict=True)):
@@ -323,7 +324,7 @@ class Simulator:
                         event = (0.0, i, x.copy())
                         break
             if armed.all():
-                off, can = _NO_OFFSET, armed
+                off, can = 0.0, armed
             else:  # a disarmed guard fires when it leaves the zero band on its triggered side
                 off = np.where(armed, 0.0, -opts.guard_zero_tol * rt.directions)
                 can = armed | (rt.directions != 0)
@@ -386,7 +387,7 @@ class Simulator:
                 x1 = self._project(rt, x1, t_next)
             x, t, g_prev = x1, t_next, g1
             if not armed.all():
-                armed |= _armed(g1, rt.directions, opts.guard_zero_tol)
+                armed |= armed_mask(g1, rt.directions, opts.guard_zero_tol)
             n_steps += 1
             record(t, x, rt.mode.name)
             if any(bool(c(t, x, rt.mode.name)) for c in stop_when):
@@ -470,49 +471,6 @@ class Simulator:
             raise SimulationError(f"event location failed at t={t:.9g} s in mode "
                                   f"{rt.mode.name!r}")
         return best_s, best_i, n_total
-
-
-_NO_OFFSET = 0.0
-
-
-def _crossed_mask(g0: np.ndarray, g1: np.ndarray, directions: np.ndarray) -> np.ndarray:
-    """Vectorised :func:`~catjump_opt.sim.events.crossed` (broadcasting)."""
-    down = (g0 > 0.0) & (g1 <= 0.0)
-    up = (g0 < 0.0) & (g1 >= 0.0)
-    return np.where(directions < 0, down, np.where(directions > 0, up, down | up))
-
-
-def _scan_batch(Z: np.ndarray, G0: np.ndarray, G1: np.ndarray, g_prev: np.ndarray,
-                armed: np.ndarray, directions: np.ndarray, opts: RunOptions) -> int:
-    """Number of leading periods of a batch that the single-step path would accept as is.
-
-    A period is rejected (and everything after it) if its state is not finite or too large,
-    if a guard jumps across zero at its start (input change) or crosses inside it, with the
-    same arming rule as the single-step path.
-    """
-    n = Z.shape[0]
-    sq = np.einsum("ij,ij->i", Z[:, :-1], Z[:, :-1])
-    bad = ~(sq <= opts.max_state_norm**2)
-    if G0.shape[1]:
-        bad |= ~np.isfinite(G1).all(axis=1)
-        tol = opts.guard_zero_tol
-        a = _armed(G1, directions[None, :], tol)
-        armed_k = np.vstack([armed[None, :],
-                             armed[None, :] | np.logical_or.accumulate(a, 0)])[:n]
-        shift = np.where(directions < 0, tol, np.where(directions > 0, -tol, 0.0))
-        off = np.where(armed_k, 0.0, shift[None, :])
-        can = armed_k | (directions[None, :] != 0)
-        prev = np.vstack([g_prev[None, :], G1[:-1]])
-        hit = (_crossed_mask(prev + off, G0 + off, directions[None, :])
-               | _crossed_mask(G0 + off, G1 + off, directions[None, :])) & can
-        bad |= hit.any(axis=1)
-    idx = np.flatnonzero(bad)
-    return int(idx[0]) if idx.size else n
-
-
-def _armed(g: np.ndarray, directions: np.ndarray, tol: float) -> np.ndarray:
-    """Guards clearly on their untriggered side (boolean array)."""
-    return np.where(directions < 0, g > tol, np.where(directions > 0, g < -tol, np.abs(g) > tol))
 
 
 def simulate(system: HybridSystem, x0: np.ndarray, mode: str, t_span: tuple[float, float],
