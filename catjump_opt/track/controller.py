@@ -26,6 +26,7 @@ import numpy as np
 from catjump_opt.control.tvlqr import TVLQRPolicy
 from catjump_opt.errors import ConfigError
 from catjump_opt.model.contact import surface_normal
+from catjump_opt.sim.integrators import FastCall
 from catjump_opt.track.reference import PhaseReference, Reference
 
 
@@ -86,19 +87,41 @@ class OpenLoopController:
         return self.n_saturated / max(self.n_calls, 1)
 
 
-def _force_function(ph: PhaseReference) -> ca.Function:
-    """``(x_v, p) -> (n·f at tau=0, d(n·f)/dtau (1x6))`` for a single stance (nominal model)."""
-    view = ph.view
-    n = view.n
-    x = ca.MX.sym("x", 2 * n)
-    tau = ca.MX.sym("tau", 6)
-    p = ca.MX.sym("p", 2)
-    ddq = view.forward_dynamics(ph.mode)(x[:n], x[n:], tau, p)[0]
-    f = view.params.mass * (view.com_acc(x[:n], x[n:], ddq, p) + ca.vertcat(0, view.params.g))
-    nrm = ca.DM(surface_normal(ph.mode.contacts[0][1]))
-    fn = ca.dot(nrm, f)
-    g = ca.Function("fn", [x, tau, p], [fn, ca.jacobian(fn, tau)])
-    return ca.Function(f"normal_force_{ph.name}", [x, p], g(x, ca.DM.zeros(6), p))
+class NormalForce:
+    """Predicted normal force on the pinned toe of a single stance, affine in the torque.
+
+    ``n·f(x, tau) = f0(x) + b(x)·tau`` with ``f = m (a_com + g e_y)`` (Newton's law for the
+    whole robot, nominal model) and ``ddq_v = M⁻¹ (B tau + Q_fric - C dq - G)``: one SX call
+    for ``M``, the bias, ``B``, the COM Jacobian and its bias, then two small numeric solves.
+    """
+
+    def __init__(self, ph: PhaseReference):
+        view = ph.view
+        n = view.n
+        q, dq, p = ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("p", 2)
+        zero = ca.SX.zeros(n)
+        bias_com = view.com_acc(q, dq, zero, p)
+        a = ca.SX.sym("a", n)
+        Jc = ca.jacobian(view.com_acc(q, dq, a, p), a)
+        h = view.friction(ph.mode)(q, dq, p) - view.Cdq(q, dq, p) - view.G(q, p)
+        fn = ca.Function(f"force_terms_{ph.name}", [q, dq, p],
+                         [ca.densify(v) for v in (view.M(q, p), h, view.B(q, p), Jc, bias_com)])
+        self.fast = FastCall(fn)
+        self.n = n
+        self.mass = view.params.mass
+        self.g = np.array([0.0, view.params.g])
+        self.normal = np.array(surface_normal(ph.mode.contacts[0][1]))
+
+    def __call__(self, xv: np.ndarray, p: np.ndarray) -> tuple[float, np.ndarray]:
+        """``(f0 [N], b (6,) [N/(N·m)])``."""
+        n = self.n
+        M, h, B, Jc, bias = self.fast(xv[:n], xv[n:], p)
+        M, B, Jc = M.reshape(n, n, order="F"), B.reshape(n, 6, order="F"), \
+            Jc.reshape(2, n, order="F")
+        sol = np.linalg.solve(M, np.column_stack([h, B]))
+        nJ = self.mass * (self.normal @ Jc)
+        f0 = float(nJ @ sol[:, 0] + self.mass * self.normal @ (bias + self.g))
+        return f0, nJ @ sol[:, 1:]
 
 
 @dataclass(frozen=True)
@@ -144,7 +167,7 @@ class PhaseTracker:
         self.K = [None if policy is None or not self.opts.feedback else policy.gains(p.name).K
                   for p in reference.phases]
         self.force_fn = [None if p.is_flight or self.opts.min_normal_force is None
-                         else _force_function(p) for p in reference.phases]
+                         else NormalForce(p) for p in reference.phases]
         self.maps = [reference.maps[p.view.name] for p in reference.phases]
         self.idx = 0
         self.t_switch = None
@@ -190,21 +213,15 @@ class PhaseTracker:
             ph = phases[i]
         xm = x + self.noise.sample(self._rng, x.size) if self.noise.std > 0 else x
         xv, p = self.maps[i](xm[:12], xm[12:])
-        k = ph.index(s)
-        if k + 1 < ph.n_grid:
-            w = min(max((s - ph.s[k]) / (ph.s[k + 1] - ph.s[k]), 0.0), 1.0)
-            xr = (1 - w) * ph.x[k] + w * ph.x[k + 1]
-            ur = (1 - w) * ph.u[k] + w * ph.u[k + 1]
-        else:
-            xr, ur = ph.x[k], ph.u[k]
+        k, xr, ur = ph.at(s)
         dx = xv - xr
         ufb = -self.K[i][k] @ dx if self.K[i] is not None else np.zeros(6)
         u = ur + ufb
         ff = self.force_fn[i]
         last = i == len(phases) - 1  # the landing stance is never released
         if ff is not None and (last or s < ph.duration - self.opts.release_time):
-            f0, b = (np.array(v).ravel() for v in ff(xv, p))
-            fn = float(f0[0] + b @ u)
+            f0, b = ff(xv, p)
+            fn = f0 + float(b @ u)
             if fn < self.opts.min_normal_force and b @ b > 0:
                 u = u + (self.opts.min_normal_force - fn) * b / (b @ b)
                 self.safeguard_calls += 1

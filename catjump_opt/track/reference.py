@@ -30,6 +30,7 @@ from catjump_opt.model.contact import ContactMode
 from catjump_opt.model.coordinates import CoordinateView, build_view, redundant_to_minimal
 from catjump_opt.model.robot import CHAIN_OFFSET, Q_NAMES, TAU_NAMES
 from catjump_opt.params import Environment, RobotParams
+from catjump_opt.sim.integrators import FastCall
 
 DQ_NAMES = tuple(f"d_{n}" for n in Q_NAMES)
 
@@ -58,7 +59,7 @@ class ViewMap:
     """
 
     view: CoordinateView
-    _minimal: ca.Function | None
+    _minimal: FastCall | None
 
     @classmethod
     def build(cls, view: CoordinateView) -> ViewMap:
@@ -68,12 +69,12 @@ class ViewMap:
         dq = ca.SX.sym("dq", 12)
         qm = redundant_to_minimal(q, view.params)
         dqm = ca.jtimes(qm, q, dq)
-        return cls(view, ca.Function("to_minimal", [q, dq], [ca.vertcat(qm, dqm)]))
+        return cls(view, FastCall(ca.Function("to_minimal", [q, dq], [ca.vertcat(qm, dqm)])))
 
     def __call__(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(x_v (2n,), p (n_params,))``: the view state and the pinned toe's anchor [m]."""
         if self._minimal is not None:
-            return np.array(self._minimal(q, dq)).ravel(), np.zeros(0)
+            return self._minimal(q, dq)[0], np.zeros(0)
         iq, ip = view_indices(self.view.name)
         return np.concatenate([q[iq], dq[iq]]), q[ip].copy()
 
@@ -135,6 +136,15 @@ class PhaseReference:
     @property
     def is_flight(self) -> bool:
         return self.view.pinned is None
+
+    def at(self, s: float) -> tuple[int, np.ndarray, np.ndarray]:
+        """``(k, x_ref, u_ref)`` at phase time ``s`` [s]: linear between grid points, clamped."""
+        k = self.index(s)
+        if k + 1 < self.n_grid:
+            w = min(max((s - self.s[k]) / (self.s[k + 1] - self.s[k]), 0.0), 1.0)
+            return (k, (1 - w) * self.x[k] + w * self.x[k + 1],
+                    (1 - w) * self.u[k] + w * self.u[k + 1])
+        return k, self.x[k], self.u[k]
 
     def index(self, s: float) -> int:
         """Grid index of the sample at or just before ``s`` (clamped to the grid)."""

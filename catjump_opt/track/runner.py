@@ -258,8 +258,8 @@ def _clock_errors(reference: Reference, res: SimResult):
         errs = []
         for i in np.nonzero(sel)[0]:
             xv, _ = vm(res.x[i, :12], res.x[i, 12:])
-            k = ph.index(res.t[i] - ph.t_start)
-            errs.append(xv[: ph.n] - ph.x[k, : ph.n])
+            _, xr, _ = ph.at(res.t[i] - ph.t_start)
+            errs.append(xv[: ph.n] - xr[: ph.n])
         if errs:
             e = np.array(errs)
             max_err[ph.name] = float(np.max(np.abs(e)))

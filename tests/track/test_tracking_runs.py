@@ -1,0 +1,130 @@
+"""Closed-loop runs on the synthetic landing (a simulation of the nominal plant)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from catjump_opt.cli import main
+from catjump_opt.control.trial_ilc import ILCOptions
+from catjump_opt.errors import ConfigError
+from catjump_opt.io import read_trajectory_csv
+from catjump_opt.model.robot import Q_NAMES
+from catjump_opt.sim.robot import build_robot_hybrid
+from catjump_opt.track.controller import NormalForce
+from catjump_opt.track.plant import PlantSpec
+from catjump_opt.track.reference import load_reference
+from catjump_opt.track.session import TrackSession
+
+
+@pytest.fixture(scope="module")
+def session(synthetic_run):
+    return TrackSession.load(synthetic_run)
+
+
+def test_reference_round_trips_the_csv_states(synthetic_run, session):
+    """View states mapped back to redundant coordinates equal the CSV rows (knots)."""
+    table = read_trajectory_csv(synthetic_run / "trajectory.csv")
+    ref = session.reference
+    land = ref.phases[1]
+    q, _ = ref.maps["pinned_F"].to_redundant(land.x[-1], land.anchor)
+    np.testing.assert_allclose(q, table.matrix(Q_NAMES)[-1], atol=1e-6)
+    np.testing.assert_allclose(ref.x0[:12], table.matrix(Q_NAMES)[0], atol=1e-12)
+
+
+def test_open_loop_on_the_nominal_plant_reproduces_the_reference(session):
+    m = session.run("open-loop", PlantSpec()).metrics
+    assert m.landed and m.final_mode == "F:roof"
+    assert m.landing_error_m < 1e-6
+    # what is left is the linear interpolation of the 1 ms reference grid (h² q''/8)
+    assert max(m.max_tracking_error.values()) < 1e-3
+    assert m.saturation_fraction == 0.0
+
+
+def test_tvlqr_switches_phase_on_the_detected_event(session):
+    run = session.run("tvlqr", PlantSpec(mass_error=0.1, seed=3))
+    touch = [e.t for e in run.result.events if e.mode_after == "F:roof"]
+    assert len(run.controller.switch_times) == 1
+    name, t_sw = run.controller.switch_times[0]
+    assert name == "land" and t_sw == pytest.approx(touch[0], abs=1e-12)
+    assert t_sw != pytest.approx(session.reference.phases[1].t_start, abs=1e-6)
+
+
+def test_tvlqr_beats_open_loop_under_mismatch_and_disturbance(session):
+    """Same seeded plants: feedback roughly halves the tracking error in every phase."""
+    for seed in (0, 1):
+        plant = PlantSpec(mass_error=0.1, disturbance=0.3, seed=seed)
+        ol = session.run("open-loop", plant).metrics
+        tv = session.run("tvlqr", plant).metrics
+        assert tv.landed
+        for ph in ("flight", "land"):
+            assert tv.rms_tracking_error[ph] < 0.7 * ol.rms_tracking_error[ph]
+
+
+def test_ilc_halves_the_criterion_within_ten_trials(session):
+    plant = PlantSpec(mass_error=0.1, disturbance=0.3, seed=1)
+    hist, last = session.ilc(plant, ILCOptions(gain=0.5, trials=4))
+    assert hist.criterion[-1] < 0.5 * hist.criterion[0]
+    assert all(np.diff(hist.criterion) < 0)
+    assert last.metrics.landed
+
+
+def test_normal_force_prediction_equals_the_simulator_contact_force(session):
+    """Stance force from Newton's law in the pinned view vs the redundant KKT multipliers."""
+    ref = session.reference
+    land = ref.phases[1]
+    nf = NormalForce(land)
+    hy = build_robot_hybrid(ref.params, ref.env)
+    rng = np.random.default_rng(0)
+    for k in (0, land.n_grid // 2, land.n_grid - 1):
+        u = land.u[k] + rng.uniform(-1, 1, 6)
+        f0, b = nf(land.x[k], land.anchor)
+        q, dq = ref.maps["pinned_F"].to_redundant(land.x[k], land.anchor)
+        f_sim = hy.normal_forces(np.r_[q, dq], u, "F:roof")["F"]
+        assert f0 + b @ u == pytest.approx(f_sim, rel=1e-8, abs=1e-8)
+
+
+def test_plant_spec_is_seeded_bounded_and_validated():
+    a, b = PlantSpec(mass_error=0.1, seed=5), PlantSpec(mass_error=0.1, seed=5)
+    np.testing.assert_array_equal(a.mass_factors(), b.mass_factors())
+    f = PlantSpec(mass_error=0.1, seed=6).mass_factors()
+    assert np.all(np.abs(f - 1) <= 0.1) and not np.allclose(f, a.mass_factors())
+    with pytest.raises(ConfigError, match="mass_error"):
+        PlantSpec(mass_error=1.5)
+    with pytest.raises(ConfigError, match="disturbance"):
+        PlantSpec(disturbance=-1.0)
+
+
+def test_bad_start_phase_names_the_key(synthetic_run):
+    with pytest.raises(ConfigError, match="start_phase"):
+        load_reference(synthetic_run, start_phase="nope")
+
+
+def test_track_command_writes_csv_json_and_plot(synthetic_run, tmp_path):
+    out = tmp_path / "o"
+    assert main(["track", str(synthetic_run), "--controller", "tvlqr", "--out", str(out),
+                 "--mass-error", "0.1", "--disturbance", "0.2", "--runs", "3"]) == 0
+    rep = json.loads((out / "tracking.json").read_text())
+    assert len(rep["runs"]) == 3 and [r["seed"] for r in rep["runs"]] == [0, 1, 2]
+    assert 0.0 <= rep["success_rate"] <= 1.0
+    r0 = rep["runs"][0]
+    for key in ("landed", "landing_error_m", "max_tracking_error", "saturation_fraction"):
+        assert key in r0
+    assert set(r0["max_tracking_error"]) == {"flight", "land"}
+    sim = read_trajectory_csv(out / "simulation.csv")
+    assert np.all(sim["knot"] == 0) and sim.phases() == ["flight", "F:roof"]
+    assert (out / "tracking.png").stat().st_size > 1000
+
+
+def test_track_command_ilc_reports_the_criterion_per_trial(synthetic_run, tmp_path):
+    out = tmp_path / "ilc"
+    assert main(["track", str(synthetic_run), "--controller", "ilc", "--trials", "3",
+                 "--mass-error", "0.1", "--out", str(out), "--no-plots"]) == 0
+    rep = json.loads((out / "tracking.json").read_text())
+    assert len(rep["criterion"]) == 3 and rep["criterion"][2] < rep["criterion"][0]
+
+
+def test_track_command_refuses_bad_options(synthetic_run, tmp_path, capsys):
+    assert main(["track", str(synthetic_run), "--out", str(tmp_path / "x"),
+                 "--mass-error", "2"]) == 2
+    assert "mass_error" in capsys.readouterr().err
