@@ -124,7 +124,7 @@ def extract_commands(readme_text: str) -> Extracted:
     lines = readme_text.splitlines()
     commands: list[ReadmeCommand] = []
     skipped: list[str] = []
-    outputs: list[str] = []
+    outputs: dict[str, int] = {}  # output folder -> README line of the command writing it
     for i, text in _join_continuations(_code_block_lines(lines)):
         text = text.strip()
         if text.startswith("$ "):
@@ -135,10 +135,12 @@ def extract_commands(readme_text: str) -> Extracted:
             if part.startswith("catjump"):
                 argv = tuple(shlex.split(part))
                 commands.append(ReadmeCommand(i, part, argv, "code block"))
-                outputs += [argv[k + 1] for k, a in enumerate(argv[:-1]) if a in OUTPUT_OPTIONS]
+                for k, a in enumerate(argv[:-1]):
+                    if a in OUTPUT_OPTIONS:
+                        outputs.setdefault(argv[k + 1].rstrip("/"), i)
             elif part:
                 skipped.append(part)
-    # inline follow-ups in the prose that use an output folder of a code-block command
+    # inline follow-ups in the prose that use an output folder written earlier in the README
     in_fence = False
     inline: list[ReadmeCommand] = []
     for i, raw in enumerate(lines, start=1):
@@ -151,7 +153,7 @@ def extract_commands(readme_text: str) -> Extracted:
             if not span.startswith("catjump "):
                 continue
             argv = tuple(shlex.split(span))
-            if any(a.rstrip("/") in outputs for a in argv[1:]):
+            if any(outputs.get(a.rstrip("/"), i) < i for a in argv[1:]):
                 inline.append(ReadmeCommand(i, span, argv, "inline"))
     merged = sorted(commands + inline, key=lambda c: c.line)
     return Extracted(tuple(merged), tuple(skipped))
@@ -188,6 +190,7 @@ def test_parser_on_a_synthetic_readme():
     text = "\n".join([
         "Intro", "", "    pip install -e . && catjump solve a.toml --out runs/x", "",
         "Then `catjump check runs/x` checks it; `catjump bench` is unrelated.",
+        "Before: `catjump check runs/p` (runs/p is only written further down).",
         "| `catjump solve CONFIG --out DIR` | table |", "",
         "```bash", "$ catjump paper air \\", "    --out runs/p  # figures", "```", "",
         "    pip install -e \".[test]\" && pytest", "",
