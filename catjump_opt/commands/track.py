@@ -38,6 +38,10 @@ def register(sub) -> None:
     p.add_argument("--executor", choices=("serial", "dask"), default="serial",
                    help="Monte Carlo executor (dask needs catjump_opt.sweep and distributed)")
     p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--robustness", type=int, default=0, metavar="N",
+                   help="robustness table: N seeds x open-loop/tvlqr/tvlqr+ilc x --levels")
+    p.add_argument("--levels", default="0.05:0.25,0.1:0.5",
+                   help="mass_error:disturbance pairs for --robustness (comma separated)")
     p.add_argument("--no-plots", action="store_true")
     p.set_defaults(func=run)
 
@@ -52,6 +56,36 @@ def _executor(args):
 
         raise ConfigError("--executor", f"dask executor unavailable: {e}") from None
     return make_executor(workers=args.workers)
+
+
+def _levels(text: str) -> list[tuple[float, float]]:
+    from catjump_opt.errors import ConfigError
+
+    try:
+        pairs = [tuple(float(v) for v in part.split(":")) for part in text.split(",")]
+    except ValueError:
+        raise ConfigError("--levels", f"expected 'mass:dist,mass:dist', got {text!r}") from None
+    if not pairs or any(len(p) != 2 for p in pairs):
+        raise ConfigError("--levels", f"expected 'mass:dist,mass:dist', got {text!r}")
+    return pairs  # type: ignore[return-value]
+
+
+def _robustness(args, session, out: Path, t0: float) -> int:
+    from catjump_opt.control.trial_ilc import ILCOptions
+    from catjump_opt.io import write_json
+    from catjump_opt.track.robustness import markdown_table, robustness_table
+
+    rows = robustness_table(session, _levels(args.levels),
+                            range(args.seed, args.seed + args.robustness),
+                            ILCOptions(gain=args.ilc_gain, trials=args.trials),
+                            noise=args.noise, progress=print)
+    table = markdown_table(rows)
+    write_json(out / "robustness.json", {"run_dir": str(args.run_dir),
+                                         "start_phase": args.start_phase, "rows": rows,
+                                         "wall_time_s": time.perf_counter() - t0})
+    (out / "robustness.md").write_text(table + "\n")
+    print(table)
+    return 0
 
 
 def run(args) -> int:
@@ -75,6 +109,8 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     session = TrackSession.load(args.run_dir, weights, start_phase=args.start_phase)
+    if args.robustness:
+        return _robustness(args, session, out, t0)
     report: dict = {"run_dir": str(args.run_dir), "controller": args.controller,
                     "start_phase": args.start_phase,
                     "plant": plant.__dict__, "weights": weights.__dict__}
@@ -94,6 +130,7 @@ def run(args) -> int:
             runs += more
         report["runs"] = runs
         report["success_rate"] = sum(bool(r.get("landed")) for r in runs) / len(runs)
+        report["success_rate_at_end"] = sum(bool(r.get("landed_at_end")) for r in runs) / len(runs)
         sim_run = first
     report["wall_time_s"] = time.perf_counter() - t0
     if sim_run.result is not None:

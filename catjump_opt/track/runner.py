@@ -6,9 +6,13 @@ The plant is :func:`catjump_opt.sim.robot.build_robot_hybrid` with the plant par
 RK4 with ``max_step``.  The run lasts the reference plus ``t_extra`` seconds (default 0: the
 landing is judged at the end of the reference; afterwards the last law holds its final sample).
 
-Landing (``landed``): the run ends with the fore toe pinned on the roof and no other contact
-(mode ``F:roof`` — the last phase's mode), it touched the roof during the run, and no robot
-point ever penetrated the floor or the wall-and-roof block by more than ``penetration_tol``.
+Landing (``landed``): at ``t_end - judge_margin`` the fore toe is pinned on the roof with no
+other contact (mode ``F:roof``, the last phase's mode), it touched down on the roof before,
+the run did not fail, and no robot point penetrated the floor or the wall-and-roof block by more
+than ``penetration_tol`` up to then.  ``landed_at_end`` applies the same test at the very end
+of the reference: the solved wall-and-roof jump ends with the rear toe 4 mm above the floor and
+descending, so a run a millisecond late meets the floor there — the margin keeps that arrival,
+which belongs to the next motion, from counting as a failed landing.
 """
 
 from __future__ import annotations
@@ -53,6 +57,9 @@ class RunSettings:
         Simulated time after the end of the reference [s].
     penetration_tol : float
         Allowed penetration of any robot point [m].
+    judge_margin : float
+        The landing is judged this long before the end of the reference [s] (see module
+        docstring); ``landed_at_end`` is the same test at the very end.
     tracker : TrackerOptions
     jit : bool
         Compile the integration steps (worth it only for many runs on one plant).
@@ -62,6 +69,7 @@ class RunSettings:
     max_step: float = 5e-4
     t_extra: float = 0.0
     penetration_tol: float = 2e-3
+    judge_margin: float = 0.005
     tracker: TrackerOptions = field(default_factory=TrackerOptions)
     jit: bool = False
 
@@ -70,6 +78,8 @@ class RunSettings:
             v = getattr(self, k)
             if not (math.isfinite(v) and v > 0):
                 raise ConfigError(k, f"must be a finite number > 0, got {v!r}")
+        if not (math.isfinite(self.judge_margin) and self.judge_margin >= 0):
+            raise ConfigError("judge_margin", f"must be >= 0 s, got {self.judge_margin!r}")
         if not (math.isfinite(self.t_extra) and self.t_extra >= 0):
             raise ConfigError("t_extra", f"must be >= 0 s, got {self.t_extra!r}")
 
@@ -81,6 +91,7 @@ class RunMetrics:
     seed: int
     controller: str
     landed: bool
+    landed_at_end: bool
     landing_error_m: float | None
     max_tracking_error: dict[str, float | None]
     rms_tracking_error: dict[str, float | None]
@@ -199,13 +210,15 @@ def run_tracking(reference: Reference, controller: str, plant: PlantSpec,
         error = str(e)
     wall = time.perf_counter() - wall0
     metrics = evaluate(reference, controller, plant, res, ctrl, wall, error,
-                       penetration_tol=settings.penetration_tol)
+                       penetration_tol=settings.penetration_tol,
+                       judge_margin=settings.judge_margin)
     return TrackRun(metrics, res, ctrl, hy)
 
 
 def evaluate(reference: Reference, controller: str, plant: PlantSpec, res: SimResult | None,
              ctrl, wall: float, error: str | None,
-             points: ca.Function | None = None, penetration_tol: float = 2e-3) -> RunMetrics:
+             points: ca.Function | None = None, penetration_tol: float = 2e-3,
+             judge_margin: float = 0.005) -> RunMetrics:
     """Metrics of a run (see the module docstring for ``landed``)."""
     last = reference.phases[-1]
     pe = ctrl.phase_errors() if isinstance(ctrl, PhaseTracker) else {}
@@ -221,9 +234,13 @@ def evaluate(reference: Reference, controller: str, plant: PlantSpec, res: SimRe
         rms_err[ph.name] = float(np.sqrt(np.mean(dq**2)))
     if isinstance(ctrl, OpenLoopController) and res is not None:
         max_err, rms_err = _clock_errors(reference, res)
-    landed, landing_error, pen, final_mode, status, events = False, None, math.nan, "", "error", []
+    landed = landed_end = False
+    landing_error, pen, final_mode, status, events = None, math.nan, "", "error", []
     if res is not None:
         points = points or points_function(reference)
+        t_judge = reference.t_end - judge_margin
+        i_judge = int(np.searchsorted(res.t, t_judge, side="right")) - 1
+        pen_judge = max_penetration(_head(res, i_judge + 1), reference, points)
         pen = max_penetration(res, reference, points)
         final_mode, status = res.mode[-1], res.status
         events = [(float(e.t), e.name) for e in res.events]
@@ -236,10 +253,12 @@ def evaluate(reference: Reference, controller: str, plant: PlantSpec, res: SimRe
             e = touch[-1]
             o = CHAIN_OFFSET[chain]
             landing_error = float(np.linalg.norm(e.x_minus[o: o + 2] - last.anchor))
-        landed = bool(touch) and final_mode == last.label and pen <= penetration_tol \
-            and res.status == "t_final"
+        ok = res.status == "t_final"
+        landed = (ok and any(e.t <= t_judge for e in touch) and i_judge >= 0
+                  and res.mode[i_judge] == last.label and pen_judge <= penetration_tol)
+        landed_end = ok and bool(touch) and final_mode == last.label and pen <= penetration_tol
     return RunMetrics(
-        seed=int(plant.seed), controller=controller, landed=landed,
+        seed=int(plant.seed), controller=controller, landed=landed, landed_at_end=landed_end,
         landing_error_m=landing_error, max_tracking_error=max_err, rms_tracking_error=rms_err,
         saturation_fraction=float(ctrl.saturation_fraction),
         criterion=tracking_criterion(pe) if pe else math.nan,
@@ -247,6 +266,13 @@ def evaluate(reference: Reference, controller: str, plant: PlantSpec, res: SimRe
         max_penetration_m=float(pen),
         realtime_factor=(float(res.t[-1] - res.t[0]) / wall) if res is not None else 0.0,
         wall_time_s=wall, mass_factors=plant.mass_factors().tolist(), error=error)
+
+
+def _head(res: SimResult, n: int) -> SimResult:
+    from dataclasses import replace
+
+    n = max(n, 1)
+    return replace(res, t=res.t[:n], x=res.x[:n], u=res.u[:n], mode=res.mode[:n])
 
 
 def _clock_errors(reference: Reference, res: SimResult):

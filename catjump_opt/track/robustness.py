@@ -1,0 +1,72 @@
+"""Robustness table: landing success of open loop, TVLQR and TVLQR + ILC at several levels.
+
+For every level ``(mass_error, disturbance)`` and seed ``s`` the same seeded plant is run
+under each controller; TVLQR + ILC learns over ``ilc.trials`` trials on that plant and is
+judged on its last trial.  Run from ``catjump track RUN --robustness N`` (long: not a test).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from catjump_opt.control.trial_ilc import ILCOptions
+from catjump_opt.track.plant import PlantSpec
+
+
+def robustness_table(session, levels: Sequence[tuple[float, float]], seeds: Sequence[int],
+                     ilc: ILCOptions | None = None, noise: float = 0.0,
+                     progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+    """Rows ``{mass_error, disturbance, controller, runs, success_rate, landing_error_*}``."""
+    ilc = ilc or ILCOptions(trials=5)
+    rows = []
+    for mass_error, dist in levels:
+        per: dict[str, list[dict]] = {"open-loop": [], "tvlqr": [], "tvlqr+ilc": []}
+        for s in seeds:
+            plant = PlantSpec(mass_error=mass_error, disturbance=dist, noise=noise, seed=int(s))
+            per["open-loop"].append(session.run("open-loop", plant).metrics.to_dict())
+            per["tvlqr"].append(session.run("tvlqr", plant).metrics.to_dict())
+            hist, last = session.ilc(plant, ilc)
+            m = last.metrics.to_dict()
+            m["criterion"] = hist.criterion
+            per["tvlqr+ilc"].append(m)
+            if progress:
+                progress(f"level ({mass_error}, {dist}) seed {s}: "
+                         + ", ".join(f"{k}={'L' if v[-1]['landed'] else '-'}"
+                                     for k, v in per.items()))
+        for name, runs in per.items():
+            errs = [r["landing_error_m"] for r in runs if r["landing_error_m"] is not None]
+            rows.append({
+                "mass_error": mass_error, "disturbance": dist, "controller": name,
+                "runs": len(runs),
+                "success_rate": sum(bool(r["landed"]) for r in runs) / max(len(runs), 1),
+                "success_rate_at_end": sum(bool(r["landed_at_end"]) for r in runs)
+                / max(len(runs), 1),
+                "landing_error_median_m": float(np.median(errs)) if errs else None,
+                "landing_error_max_m": float(np.max(errs)) if errs else None,
+                "rms_tracking_error_median": float(np.median(
+                    [np.sqrt(np.mean([v**2 for v in r["rms_tracking_error"].values()
+                                      if v is not None])) for r in runs
+                     if any(v is not None for v in r["rms_tracking_error"].values())]
+                    or [np.nan])),
+                "failures": sorted({r["final_mode"] or "error" for r in runs
+                                    if not r["landed"]}),
+            })
+    return rows
+
+
+def markdown_table(rows: list[dict[str, Any]]) -> str:
+    """The rows as a markdown table."""
+    lines = ["| mass error | disturbance [N·m] | controller | runs | landed | landed (strict, "
+             "at the end) | median landing error [mm] | median RMS tracking error [rad] |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        le = r["landing_error_median_m"]
+        lines.append(f"| ±{100 * r['mass_error']:.0f} % | {r['disturbance']:g} | "
+                     f"{r['controller']} | {r['runs']} | {100 * r['success_rate']:.0f} % | "
+                     f"{100 * r['success_rate_at_end']:.0f} % | "
+                     f"{'-' if le is None else f'{1000 * le:.2f}'} | "
+                     f"{r['rms_tracking_error_median']:.4f} |")
+    return "\n".join(lines)
