@@ -13,7 +13,7 @@ from catjump_opt.ocp.guess import (
     from_trajectory,
     linear,
 )
-from catjump_opt.ocp.solve import SolveResult, Violation, print_progress, solve
+from catjump_opt.ocp.solve import SolverCache, SolveResult, Violation, print_progress, solve
 from catjump_opt.ocp.spec import (
     BoundaryConstraint,
     LinkSpec,
@@ -27,6 +27,6 @@ from catjump_opt.ocp.transcription import HermiteSimpson, Radau
 __all__ = [
     "NLP", "BoundaryConstraint", "Guess", "HermiteSimpson", "LinkSpec", "PathConstraint",
     "PhaseGuess", "PhaseSpec", "PhaseValues", "ProblemSpec", "Radau", "RowInfo", "SolveResult",
-    "VarInfo", "Violation", "WarmStart", "build", "continuity", "from_result", "from_trajectory",
-    "linear", "print_progress", "solve",
+    "SolverCache", "VarInfo", "Violation", "WarmStart", "build", "continuity", "from_result",
+    "from_trajectory", "linear", "print_progress", "solve",
 ]

@@ -187,6 +187,44 @@ class SolveResult:
                                 for name, ps in self.phases.items()))
 
 
+@dataclass
+class _CacheEntry:
+    problem: ProblemSpec
+    nlp: NLP
+    derivatives: Any = None  # Derivatives, False (not available) or None (not built yet)
+    solvers: dict = field(default_factory=dict)
+
+
+class SolverCache:
+    """Reuse of transcriptions, derivatives and Ipopt instances across :func:`solve` calls.
+
+    Pass one instance to successive ``solve(..., cache=cache)`` calls: a solve of the *same*
+    ``ProblemSpec`` object (identity, not equality: the spec holds CasADi Functions) with the
+    same transcription and ``parallel`` mode reuses the NLP and its structured derivatives;
+    with the same options too, the ``nlpsol`` instance itself (only the guess changes).
+    Owned by the caller; keeps at most ``max_entries`` problems (oldest dropped first).
+    """
+
+    def __init__(self, max_entries: int = 4):
+        if not isinstance(max_entries, int) or max_entries < 1:
+            raise ConfigError("max_entries", f"expected an integer >= 1, got {max_entries!r}")
+        self._max = max_entries
+        self._entries: list[tuple[tuple, _CacheEntry]] = []
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def _entry(self, problem: ProblemSpec, tr: Any, parallel: str) -> _CacheEntry | None:
+        for key, e in self._entries:
+            if e.problem is problem and key == (repr(tr), parallel):
+                return e
+        return None
+
+    def _store(self, tr: Any, parallel: str, entry: _CacheEntry) -> None:
+        self._entries.append(((repr(tr), parallel), entry))
+        del self._entries[:-self._max]
+
+
 def print_progress(stream: TextIO | None = None, every: int = 1) -> Progress:
     """A progress printer for CLIs: one line per ``every`` iterations.
 
@@ -282,7 +320,7 @@ def _split_options(options: Mapping[str, Any] | None) -> tuple[dict, dict]:
 def solve(problem: ProblemSpec, transcription: Transcription | None = None,
           guess: Guess | None = None, options: Mapping[str, Any] | None = None,
           progress: Progress | None = None, parallel: str = "serial",
-          derivatives: str = "structured") -> SolveResult:
+          derivatives: str = "structured", cache: SolverCache | None = None) -> SolveResult:
     """Transcribe ``problem`` and solve it with Ipopt (MUMPS, exact Hessian by default).
 
     Parameters
@@ -306,6 +344,9 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
         from per-interval symbolic derivatives (:mod:`catjump_opt.ocp.assembly`; 2-4x cheaper
         per evaluation); falls back to ``"casadi"`` when a phase's functions are MX-only.
         ``"casadi"``: CasADi differentiates the whole MX graph.
+    cache : SolverCache, optional
+        Reuse the NLP, derivatives and Ipopt instance of an earlier solve of the *same*
+        ``problem`` object with the same transcription, options and mode (no rebuild).
 
     Returns
     -------
@@ -314,7 +355,16 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     if derivatives not in _DERIVATIVES:
         raise ConfigError("derivatives", f"expected one of {_DERIVATIVES}, got {derivatives!r}")
     tr = transcription if transcription is not None else HermiteSimpson()
-    nlp = build(problem, tr, parallel=parallel)
+    if cache is not None and not isinstance(cache, SolverCache):
+        raise ConfigError("cache", f"expected a SolverCache, got {type(cache).__name__}")
+    t_build = time.perf_counter()
+    entry = cache._entry(problem, tr, parallel) if cache is not None else None
+    if entry is None:
+        entry = _CacheEntry(problem, build(problem, tr, parallel=parallel))
+        if cache is not None:
+            cache._store(tr, parallel, entry)
+    nlp = entry.nlp
+    build_time = time.perf_counter() - t_build
     x0, lam_x0, lam_g0 = initial_point(nlp, guess)
     ipopt_user, casadi_user = _split_options(options)
     ipopt_opts = dict(_DEFAULT_IPOPT)
@@ -325,19 +375,23 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     opts.update(casadi_user)
     opts["ipopt"] = ipopt_opts
     t_start = time.perf_counter()
+    solver_key = (derivatives, repr(sorted(ipopt_opts.items())),
+                  repr(sorted(casadi_user.items())))
     if derivatives == "structured" and "grad_f" not in opts and "jac_g" not in opts \
             and "hess_lag" not in opts:
-        try:
-            der = structured_derivatives(nlp, parallel=parallel)
-        except CatjumpError:
-            der = None
-        if der is not None:
+        if entry.derivatives is None:
+            try:
+                entry.derivatives = structured_derivatives(nlp, parallel=parallel)
+            except CatjumpError:
+                entry.derivatives = False
+        if entry.derivatives:
             exact = ipopt_opts.get("hessian_approximation", "exact") == "exact"
-            opts.update(der.options(exact_hessian=exact))
+            opts.update(entry.derivatives.options(exact_hessian=exact))
     cb = None
     if progress is not None:
         cb = _IterationCallback(nlp, progress, t_start)
         opts["iteration_callback"] = cb
+        solver_key = None  # a fresh callback: a fresh solver
     args: dict[str, Any] = {"x0": x0, "lbx": nlp.lbx, "ubx": nlp.ubx, "lbg": nlp.lbg,
                             "ubg": nlp.ubg}
     if lam_x0 is not None:
@@ -346,12 +400,16 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     status = "Unknown"
     stats: dict[str, Any] = {}
     setup_time = 0.0
-    try:
-        solver = ca.nlpsol("catjump_ocp", "ipopt",
-                           {"x": nlp.x, "f": nlp.f, "g": nlp.g}, opts)
-    except RuntimeError as exc:
-        raise ConfigError("options", f"the solver could not be created: "
-                                     f"{str(exc).splitlines()[-1][:300]}") from exc
+    solver = entry.solvers.get(solver_key) if solver_key is not None else None
+    if solver is None:
+        try:
+            solver = ca.nlpsol("catjump_ocp", "ipopt",
+                               {"x": nlp.x, "f": nlp.f, "g": nlp.g}, opts)
+        except RuntimeError as exc:
+            raise ConfigError("options", f"the solver could not be created: "
+                                         f"{str(exc).splitlines()[-1][:300]}") from exc
+        if cache is not None and solver_key is not None:
+            entry.solvers[solver_key] = solver
     setup_time = time.perf_counter() - t_start
     try:
         sol = solver(**args)
@@ -373,7 +431,7 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
              for k, v in stats.items() if k.startswith("t_wall_nlp_")}
     res = _package(nlp, x_opt, lam_x, lam_g, status, success,
                    int(stats.get("iter_count", 0)), solve_time, eval_time, cb_time,
-                   nlp.build_time_s + setup_time)
+                   build_time + setup_time)
     return dataclasses.replace(res, evaluations=evals)
 
 

@@ -186,3 +186,24 @@ def test_bad_derivatives_mode_is_a_config_error():
     assert info.value.path == "derivatives"
     with pytest.raises(CatjumpError, match="parallel"):
         structured_derivatives(build(bryson_denham(3), HermiteSimpson()), parallel="gpu")
+
+
+def test_solver_cache_reuses_the_build_and_gives_the_same_solution():
+    from catjump_opt.ocp import SolverCache
+
+    pb = brachistochrone(10)
+    cache = SolverCache()
+    a = solve(pb, HermiteSimpson(), cache=cache)
+    b = solve(pb, HermiteSimpson(), cache=cache)
+    assert len(cache) == 1
+    assert a.success and b.success
+    assert b.objective == pytest.approx(a.objective, rel=1e-12)
+    assert b.iterations == a.iterations  # the same solver from the same guess
+    assert b.build_time_s < a.build_time_s
+    c = solve(brachistochrone(10), HermiteSimpson(), cache=cache)  # another spec object
+    assert len(cache) == 2 and c.objective == pytest.approx(a.objective, rel=1e-8)
+    with pytest.raises(ConfigError):
+        SolverCache(0)
+    with pytest.raises(ConfigError) as info:
+        solve(pb, HermiteSimpson(), cache={})
+    assert info.value.path == "cache"
