@@ -124,9 +124,13 @@ def run(args) -> int:
         first = session.run(args.controller, plant)
         runs = [first.metrics.to_dict()]
         if args.runs > 1:
-            more, _ = session.monte_carlo(args.controller, plant, range(args.seed + 1,
-                                                                        args.seed + args.runs),
-                                          executor=_executor(args))
+            seeds = range(args.seed + 1, args.seed + args.runs)
+            ex = _executor(args)
+            if ex is not None and hasattr(ex, "__enter__"):
+                with ex as opened:
+                    more, _ = session.monte_carlo(args.controller, plant, seeds, opened)
+            else:
+                more, _ = session.monte_carlo(args.controller, plant, seeds, ex)
             runs += more
         report["runs"] = runs
         report["success_rate"] = sum(bool(r.get("landed")) for r in runs) / len(runs)
