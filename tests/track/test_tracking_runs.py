@@ -128,3 +128,13 @@ def test_track_command_refuses_bad_options(synthetic_run, tmp_path, capsys):
     assert main(["track", str(synthetic_run), "--out", str(tmp_path / "x"),
                  "--mass-error", "2"]) == 2
     assert "mass_error" in capsys.readouterr().err
+
+
+def test_sensor_noise_is_seeded(session):
+    a = session.run("tvlqr", PlantSpec(noise=1e-3, seed=4)).metrics
+    b = session.run("tvlqr", PlantSpec(noise=1e-3, seed=4)).metrics
+    c = session.run("tvlqr", PlantSpec(noise=1e-3, seed=5)).metrics
+    clean = session.run("tvlqr", PlantSpec(seed=4)).metrics
+    assert a.criterion == b.criterion and a.criterion != c.criterion
+    assert a.criterion > 10 * clean.criterion
+    assert a.landed
