@@ -3,10 +3,10 @@
 Each notebook runs top to bottom in a fresh ``python3`` kernel (nbclient) with a temporary
 working directory, so it cannot rely on the repository being the current directory or on
 state left by another notebook; every notebook writes its own outputs into a temporary
-directory.  The notebooks carry their own checks (``assert`` against closed forms,
-conservation laws, a second transcription, ``check_run``), so an error in any cell — a broken
-API or a failed check — fails this test.  The committed notebooks are not modified: the
-executed copy is discarded.
+directory (``TMPDIR`` points into pytest's ``tmp_path`` here).  The notebooks carry their own
+checks (``assert`` against closed forms, conservation laws, a second transcription,
+``check_run``), so an error in any cell — a broken API or a failed check — fails this test.
+The committed notebooks are not modified: the executed copy is discarded.
 """
 
 from __future__ import annotations
@@ -51,7 +51,13 @@ def test_notebook_committed_with_outputs_and_small(path: Path):
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
-def test_notebook_runs_without_errors(path: Path, tmp_path: Path):
+def test_notebook_runs_without_errors(path: Path, tmp_path: Path, monkeypatch):
+    cwd = tmp_path / "cwd"
+    tmp = tmp_path / "tmp"
+    cwd.mkdir()
+    tmp.mkdir()
+    monkeypatch.setenv("TMPDIR", str(tmp))  # the kernel's tempfile.mkdtemp() lands in tmp_path
+    monkeypatch.setenv("MPLBACKEND", "Agg")
     nb = nbformat.read(path, as_version=4)
     for cell in nb.cells:  # start from a clean slate: no outputs carried over
         if cell.cell_type == "code":
@@ -59,7 +65,7 @@ def test_notebook_runs_without_errors(path: Path, tmp_path: Path):
             cell.execution_count = None
     client = nbclient.NotebookClient(nb, timeout=CELL_TIMEOUT, kernel_name="python3",
                                      allow_errors=False,
-                                     resources={"metadata": {"path": str(tmp_path)}})
+                                     resources={"metadata": {"path": str(cwd)}})
     t0 = time.perf_counter()
     try:
         client.execute()
@@ -71,5 +77,6 @@ def test_notebook_runs_without_errors(path: Path, tmp_path: Path):
     # every notebook shows at least one figure
     assert any("image/png" in o.get("data", {}) for o in outputs), f"{path.name}: no figure"
     # nothing was written into the working directory: outputs go to the notebook's temp dir
-    assert not list(tmp_path.iterdir()), f"{path.name} wrote {list(tmp_path.iterdir())}"
+    assert not list(cwd.iterdir()), f"{path.name} wrote {list(cwd.iterdir())}"
+    assert list(tmp.glob("catjump_nb*")), f"{path.name}: no output folder in the temp dir"
     print(f"{path.name}: {elapsed:.1f} s")

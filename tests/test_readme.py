@@ -222,7 +222,8 @@ def test_readme_shows_commands():
 def test_readme_commands_exit_zero(tmp_path: Path):
     text = README.read_text(encoding="utf-8")
     ex = extract_commands(text)
-    env = dict(os.environ, MPLBACKEND="Agg")
+    (tmp_path / "tmp").mkdir()
+    env = dict(os.environ, MPLBACKEND="Agg", TMPDIR=str(tmp_path / "tmp"))
     outputs: set[str] = set()
     before = {p.name for p in ROOT.iterdir()}
     for cmd in ex.commands:
