@@ -53,6 +53,7 @@ def run_bench(out: Path, points: int = 16, workers: int = 2, intervals: int = 3,
         if folder.exists():
             shutil.rmtree(folder)
         ex = DaskExecutor(workers=workers) if kind == "dask" else SerialExecutor()
+        load_before = os.getloadavg()[0]
         t0 = time.perf_counter()
         with ex:  # the cluster start-up is part of the Dask wall time
             rep = run_sweep(spec, folder, executor=ex, warm=warmth == "warm", progress=True,
@@ -66,12 +67,26 @@ def run_bench(out: Path, points: int = 16, workers: int = 2, intervals: int = 3,
             "iterations": {f"{r['environment.roof_y']:.3f}": r["iterations"] for r in rows},
             "warm_started": sum(bool(r["warm_used"]) for r in rows),
             "point_wall_time_s_mean": sum(r["wall_time_s"] or 0 for r in rows) / len(rows),
+            "point_cpu_time_s_mean": sum(r["cpu_time_s"] or 0 for r in rows) / len(rows),
+            # busy fraction of the worker slots: sum of point wall times / (slots * wall)
+            "utilisation": sum(r["wall_time_s"] or 0 for r in rows)
+            / ((workers if kind == "dask" else 1) * wall),
+            # other processes on the machine skew the comparison: recorded alongside
+            "load_average_1min": [load_before, os.getloadavg()[0]],
         }
-        print(f"{mode}: {wall:.1f} s, {figures['modes'][mode]['converged']}/{len(rows)} "
-              f"converged, {figures['modes'][mode]['iterations_total']} iterations", flush=True)
+        f = figures["modes"][mode]
+        print(f"{mode}: {wall:.1f} s, {f['converged']}/{len(rows)} converged, "
+              f"{f['iterations_total']} iterations, load {f['load_average_1min'][0]:.1f} -> "
+              f"{f['load_average_1min'][1]:.1f}", flush=True)
     m = figures["modes"]
     if "serial-cold" in m and "dask-cold" in m:
         figures["speedup_cold"] = m["serial-cold"]["wall_time_s"] / m["dask-cold"]["wall_time_s"]
+    if "serial-cold" in m and "dask-cold" in m:
+        # what the speed-up would be without other processes on the machine: the measured
+        # utilisation times the workers, scaled by the CPU time per point of both runs
+        figures["speedup_cold_cpu_bound_estimate"] = (
+            m["dask-cold"]["utilisation"] * workers
+            * m["serial-cold"]["point_cpu_time_s_mean"] / m["dask-cold"]["point_cpu_time_s_mean"])
     if "serial-warm" in m and "dask-warm" in m:
         figures["speedup_warm"] = m["serial-warm"]["wall_time_s"] / m["dask-warm"]["wall_time_s"]
     for kind in ("serial", "dask"):
@@ -100,7 +115,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"unknown mode(s) {bad}; choose from {MODES}")
     out = args.out or Path(tempfile.mkdtemp(prefix="catjump_sweep_bench_"))
     figures = run_bench(out, args.points, args.workers, args.intervals, args.base, modes)
-    for k in ("speedup_cold", "speedup_warm", "iteration_ratio_serial", "iteration_ratio_dask"):
+    for k in ("speedup_cold", "speedup_cold_cpu_bound_estimate", "speedup_warm",
+              "iteration_ratio_serial", "iteration_ratio_dask"):
         if k in figures:
             print(f"{k}: {figures[k]:.2f}")
     print(out / "bench.json")

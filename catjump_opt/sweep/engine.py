@@ -78,7 +78,7 @@ def run_point(task: PointTask) -> dict[str, Any]:
     if cache.exists():
         with cache.open() as fh:
             return json.load(fh)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         row = dict(task.solve_point(task.config, task.warm_dir))
     except Exception as e:  # noqa: BLE001 - the row reports it
@@ -92,6 +92,7 @@ def run_point(task: PointTask) -> dict[str, Any]:
     row.setdefault("warm_used", task.warm_dir is not None)
     row["warm_from"] = task.warm_from
     row["wall_time_s"] = time.perf_counter() - t0
+    row["cpu_time_s"] = time.process_time() - c0
     row["success"] = bool(row.get("success", False))
     _write_json_atomic(cache, row)
     return row

@@ -15,6 +15,7 @@ Columns, in order::
     warm_used      true when the accepted solve was warm-started
     solve_time_s   Ipopt wall time of the accepted solve [s]
     wall_time_s    wall time of the whole point on its worker (build, solves, export) [s]
+    cpu_time_s     CPU time of the worker process on the point [s] (independent of other load)
     peak_torque_Nm     max |tau| over the motion [N·m]
     peak_friction_ratio  max |f_t| / f_n over the stance knots [-]
     run_dir        run folder (relative to the sweep folder when inside it)
@@ -38,7 +39,7 @@ from catjump_opt.errors import CatjumpError
 HEAD_COLUMNS = ("key", "variant")
 RESULT_COLUMNS = ("success", "status", "objective", "iterations", "iterations_total",
                   "iterations_cold", "warm_from", "warm_used", "solve_time_s", "wall_time_s",
-                  "peak_torque_Nm", "peak_friction_ratio", "run_dir", "error")
+                  "cpu_time_s", "peak_torque_Nm", "peak_friction_ratio", "run_dir", "error")
 BOOL_COLUMNS = ("success", "warm_used")
 INT_COLUMNS = ("iterations", "iterations_total", "iterations_cold")
 STR_COLUMNS = ("key", "variant", "status", "warm_from", "run_dir", "error")
