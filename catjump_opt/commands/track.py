@@ -143,8 +143,15 @@ def run(args) -> int:
     if not args.no_plots and sim_run.result is not None:
         from catjump_opt.track.plots import plot_criterion, plot_tracking
 
+        offset = 0.0
+        if args.start_phase:
+            from catjump_opt.io import read_json
+
+            phases = read_json(Path(args.run_dir) / "solution.json")["phases"]
+            offset = float(next(p["t_start"] for p in phases if p["name"] == args.start_phase))
         plot_tracking(args.run_dir, out / "simulation.csv", session.reference.env,
-                      out / "tracking.png", title=f"{args.controller}, seed {args.seed}")
+                      out / "tracking.png", title=f"{args.controller}, seed {args.seed}",
+                      t_offset=offset)
         if args.controller == "ilc":
             plot_criterion(report["criterion"], out / "ilc_criterion.png")
     m = sim_run.metrics

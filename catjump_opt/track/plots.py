@@ -20,11 +20,12 @@ def _plt():
 
 
 def plot_tracking(run_dir: str | Path, sim_csv: str | Path, env, out: str | Path,
-                  title: str = "") -> Path:
+                  title: str = "", t_offset: float = 0.0) -> Path:
     """Reference (``trajectory.csv``) against simulated motion (``simulation.csv``).
 
     Left: toe paths in the plane with the floor and the wall-and-roof block; right: the six
-    motorised joint angles against time [rad].
+    motorised joint angles against time [rad] (simulation times shifted by ``t_offset`` [s],
+    the reference start time of the first tracked phase).
     """
     plt = _plt()
     ref = read_trajectory_csv(Path(run_dir) / "trajectory.csv")
@@ -46,7 +47,7 @@ def plot_tracking(run_dir: str | Path, sim_csv: str | Path, env, out: str | Path
     joints = [n for n in Q_NAMES if n[-1] in "234" and n.startswith("th_")]
     for j, name in enumerate(joints):
         ax1.plot(ref["t"], ref[name], "--", color=f"C{j}")
-        ax1.plot(sim["t"], sim[name], "-", color=f"C{j}", label=name)
+        ax1.plot(sim["t"] + t_offset, sim[name], "-", color=f"C{j}", label=name)
     ax1.set_xlabel("t [s]")
     ax1.set_ylabel("joint angle [rad] (dashed: reference)")
     ax1.legend(fontsize=7, ncol=2)
