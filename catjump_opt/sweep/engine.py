@@ -144,6 +144,9 @@ def _row_for(spec_point, row: Mapping[str, Any], out: Path) -> dict[str, Any]:
     full: dict[str, Any] = {"key": spec_point.key, "variant": spec_point.variant}
     full.update({p: v for p, v in spec_point.values})
     full.update({k: row.get(k) for k in RESULT_COLUMNS})
+    for k, v in full.items():  # an empty cell reads back as None: the same in memory
+        if v == "":
+            full[k] = None
     rd = full.get("run_dir")
     if rd:
         try:

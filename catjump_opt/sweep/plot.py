@@ -31,6 +31,19 @@ def _objective_label(spec: SweepSpec) -> str:
 def feasibility_map(spec: SweepSpec, rows: Sequence[Mapping[str, Any]],
                     path: str | Path) -> Path | None:
     """Draw the map of ``rows`` into ``path``; None (nothing written) if no numeric axis."""
+    fig = draw_feasibility(spec, rows)
+    if fig is None:
+        return None
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def draw_feasibility(spec: SweepSpec, rows: Sequence[Mapping[str, Any]]):
+    """The figure of :func:`feasibility_map` (a ``matplotlib.figure.Figure``), or None."""
     axes = _scalar_axes(spec)
     if not axes or not rows:
         return None
@@ -40,7 +53,6 @@ def feasibility_map(spec: SweepSpec, rows: Sequence[Mapping[str, Any]],
     import matplotlib.pyplot as plt
 
     variants = [v.name for v in spec.variants] or [""]
-    path = Path(path)
     label = _objective_label(spec)
     ok = [r for r in rows if r.get("success") and r.get("objective") is not None]
     if len(axes) >= 2:
@@ -51,7 +63,7 @@ def feasibility_map(spec: SweepSpec, rows: Sequence[Mapping[str, Any]],
         vmin, vmax = (min(vals), max(vals)) if vals else (0.0, 1.0)
         sc = None
         for ax, var in zip(panels[0], variants, strict=True):
-            mine = [r for r in rows if r.get("variant", "") == var]
+            mine = [r for r in rows if (r.get("variant") or "") == var]
             good = [r for r in mine if r in ok]
             bad = [r for r in mine if r not in ok]
             if good:
@@ -74,7 +86,7 @@ def feasibility_map(spec: SweepSpec, rows: Sequence[Mapping[str, Any]],
         xk = axes[0]
         fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
         for var in variants:
-            mine = sorted((r for r in rows if r.get("variant", "") == var), key=lambda r: r[xk])
+            mine = sorted((r for r in rows if (r.get("variant") or "") == var), key=lambda r: r[xk])
             good = [r for r in mine if r in ok]
             bad = [r for r in mine if r not in ok]
             name = var or spec.name
@@ -89,6 +101,4 @@ def feasibility_map(spec: SweepSpec, rows: Sequence[Mapping[str, Any]],
         ax.set_title(f"{spec.name}: effort and feasibility")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return fig

@@ -3,7 +3,7 @@
 Columns, in order::
 
     key            stable hash of the point's resolved config (see spec.config_key)
-    variant        variant name ('' without variants)
+    variant        variant name (empty without variants)
     <path>...      the varied values, one column per parameter path (lists as JSON)
     success        true/false: Ipopt converged (an infeasible problem is a valid result)
     status         Ipopt status, or 'error' when the solve raised / the worker kept dying
@@ -11,7 +11,7 @@ Columns, in order::
     iterations     Ipopt iterations of the accepted solve
     iterations_total  all iterations spent on the point (a failed warm start + cold retry)
     iterations_cold   iterations of a cold solve of the point, when one was made
-    warm_from      key of the point whose solution warm-started this one ('' if cold)
+    warm_from      key of the point whose solution warm-started this one (empty if cold)
     warm_used      true when the accepted solve was warm-started
     solve_time_s   Ipopt wall time of the accepted solve [s]
     wall_time_s    wall time of the whole point on its worker (build, solves, export) [s]
@@ -21,7 +21,8 @@ Columns, in order::
     run_dir        run folder (relative to the sweep folder when inside it)
     error          exception text for status 'error' (such rows are retried on re-run)
 
-Booleans are written ``true``/``false``, missing values as empty cells.
+Booleans are written ``true``/``false``, missing values as empty cells (read back as None;
+the rows in memory use None as well).
 """
 
 from __future__ import annotations

@@ -78,7 +78,7 @@ def test_no_warm_gives_cold_points_in_order(tmp_path):
     spec = _spec(tmp_path, warm=True)
     fake = h.FakeSolver(str(tmp_path / "fake"))
     rep = run_sweep(spec, tmp_path / "out", solve_point=fake, progress=False, warm=False)
-    assert [r["warm_from"] for r in rep.rows] == [""] * 12
+    assert [r["warm_from"] for r in rep.rows] == [None] * 12
     assert [r["iterations"] for r in rep.rows] == [40] * 12
     summary = rep.iteration_summary()
     assert summary["warm_points"] == 0 and summary["cold_mean"] == 40
@@ -170,6 +170,18 @@ def test_feasibility_figures(tmp_path):
                       folder=tmp_path)
     rep2 = run_sweep(two, tmp_path / "two", solve_point=fake, progress=False)
     assert rep2.figure.name == "feasibility_map.png" and rep2.figure.stat().st_size > 1000
+    import matplotlib.pyplot as plt
+
+    from catjump_opt.sweep.plot import draw_feasibility
+
+    fig = draw_feasibility(two, rep2.rows)
+    good, bad = fig.axes[0].collections[:2]
+    # roof_y 0.4 converges (2 points), 0.8 does not (2 crosses), at the right places
+    assert sorted(map(tuple, good.get_offsets().tolist())) == [(0.4, 8.0), (0.4, 12.0)]
+    assert sorted(map(tuple, bad.get_offsets().tolist())) == [(0.8, 8.0), (0.8, 12.0)]
+    colours = sorted(good.get_array().tolist())
+    assert colours == pytest.approx(sorted(1.0 / t for t in (8.0, 12.0)))  # objective
+    plt.close(fig)
     lists = parse_sweep({"sweep": {"base": "base.toml"},
                          "parameters": [{"path": "phases[*].duration",
                                          "values": [{"min": 0.05, "max": 0.6}]}]},

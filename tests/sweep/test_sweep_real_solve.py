@@ -41,7 +41,7 @@ def test_two_tiny_jumps_through_the_default_solver(tmp_path):
     rep = run_sweep(spec, out, progress=False, plot=False)
     first, second = rep.rows
     assert first["success"] and second["success"]
-    assert first["warm_from"] == "" and first["iterations_cold"] == first["iterations"]
+    assert first["warm_from"] is None and first["iterations_cold"] == first["iterations"]
     assert second["warm_from"] == first["key"] and second["warm_used"] is True
     for row in rep.rows:
         run = out / row["run_dir"]
