@@ -121,7 +121,8 @@ class BenchReport:
     warm : SolveFigures or None
         Warm re-solve after moving the roof up by :data:`WARM_ROOF_SHIFT`.
     scaling : tuple of SolveFigures
-        Cold solves with the intervals multiplied by each factor (label ``"<k>x"``).
+        Cold solves with the intervals multiplied by each factor (label ``"<k>x"``) and, if
+        asked, the same meshes started from the 1x solution (label ``"<k>x<1x"``).
     baseline : SolveFigures or None
         The straightforward variant (see module docstring).
     """
@@ -140,6 +141,13 @@ class BenchReport:
             return None
         return self.baseline.total_time_s / max(self.cold.total_time_s, 1e-12)
 
+    @property
+    def baseline_cpu_ratio(self) -> float | None:
+        """Baseline CPU time / cold CPU time (model + build + solve)."""
+        if self.baseline is None:
+            return None
+        return self.baseline.cpu_time_s / max(self.cold.cpu_time_s, 1e-12)
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "config": self.config, "quick": self.quick, "cold": self.cold.to_dict(),
@@ -147,6 +155,7 @@ class BenchReport:
             "scaling": [s.to_dict() for s in self.scaling],
             "baseline": None if self.baseline is None else self.baseline.to_dict(),
             "baseline_ratio": self.baseline_ratio,
+            "baseline_cpu_ratio": self.baseline_cpu_ratio,
         }
 
 
@@ -187,8 +196,8 @@ def _figures(label: str, sol, n_intervals: int, cpu: float) -> SolveFigures:
 
 def run_bench(config: str | Path, *, quick: bool = False, warm: bool = False,
               scaling: bool = False, baseline: bool = False,
-              factors: Sequence[int] = (1, 2, 4), ipopt: Mapping[str, Any] | None = None,
-              log=None) -> BenchReport:
+              factors: Sequence[int] = (1, 2, 4), refine: bool = True,
+              ipopt: Mapping[str, Any] | None = None, log=None) -> BenchReport:
     """Run the benchmark on the jump of ``config``.
 
     Parameters
@@ -201,6 +210,9 @@ def run_bench(config: str | Path, *, quick: bool = False, warm: bool = False,
         Also run the warm re-solve, the mesh-refinement table, the baseline.
     factors : sequence of int
         Interval multipliers of the scaling table.
+    refine : bool
+        In the scaling table, also solve each refined mesh starting from the 1x solution
+        (re-gridded through its interpolating polynomials; label ``"<k>x<1x"``).
     ipopt : mapping, optional
         Extra Ipopt options for every solve (e.g. ``{"max_iter": 50}``).
     log : callable, optional
@@ -241,10 +253,15 @@ def run_bench(config: str | Path, *, quick: bool = False, warm: bool = False,
                 continue
             say(f"scaling {k}x")
             cfg_k = with_intervals(cfg, factor=k)
+            n_k = sum(pc.intervals for pc in cfg_k.phases)
             c0 = time.process_time()
             sol_k = solve_jump(cfg_k, ipopt=opts)
-            table.append(_figures(f"{k}x", sol_k, sum(pc.intervals for pc in cfg_k.phases),
-                                  time.process_time() - c0))
+            table.append(_figures(f"{k}x", sol_k, n_k, time.process_time() - c0))
+            if refine:
+                say(f"scaling {k}x from the 1x solution")
+                c0 = time.process_time()
+                sol_k = solve_jump(cfg_k, warm_start=from_result(sol.result), ipopt=opts)
+                table.append(_figures(f"{k}x<1x", sol_k, n_k, time.process_time() - c0))
     base = None
     if baseline:
         say("baseline (Opti, MX, trapezoidal)")
@@ -475,9 +492,10 @@ def format_report(rep: BenchReport) -> str:
         out.append(_row("Ipopt iterations", f"{w.iterations}"))
         out.append(_row("solve wall time [s]", f"{w.solve_time_s:.3f}"))
         out.append(_row("build: NLP + solver setup [s]", f"{w.build_time_s:.3f}"))
+        out.append(_row("CPU time, model+build+solve [s]", f"{w.cpu_time_s:.3f}"))
         out.append(_row("max constraint violation", f"{w.max_violation:.2e}"))
     if rep.scaling:
-        out += ["", "mesh refinement",
+        out += ["", "mesh refinement (<1x: started from the 1x solution)",
                 f"  {'mesh':<6}{'intervals':>10}{'variables':>10}{'iter':>6}{'solve[s]':>10}"
                 f"{'ms/iter':>9}{'time/1x':>9}{'objective':>12}  status"]
         t1 = rep.scaling[0].solve_time_s
@@ -500,4 +518,5 @@ def format_report(rep: BenchReport) -> str:
         out.append(_row("CPU time, model+build+solve [s]", f"{b.cpu_time_s:.3f}"))
         out.append(_row("max constraint violation", f"{b.max_violation:.2e}"))
         out.append(_row("baseline / cold total time", f"{rep.baseline_ratio:.2f}"))
+        out.append(_row("baseline / cold CPU time", f"{rep.baseline_cpu_ratio:.2f}"))
     return "\n".join(out) + "\n"

@@ -42,7 +42,7 @@ def test_bench_command_prints_every_field(tmp_path, capsys):
                   "eval f ", "eval g ", "eval grad_f", "eval jac_g", "eval hess_l",
                   "max constraint violation", "peak memory [MB]",
                   "warm re-solve (roof +0.02 m)", "mesh refinement", "baseline (Opti",
-                  "baseline / cold total time"):
+                  "baseline / cold total time", "baseline / cold CPU time"):
         assert label in text, label
     data = json.loads(out.read_text())
     cold = data["cold"]
@@ -61,11 +61,12 @@ def test_bench_command_prints_every_field(tmp_path, capsys):
     assert set(cold["evaluations"]) >= {"f", "g", "grad_f", "jac_g", "hess_l"}
     assert all(cold["evaluations"][k]["calls"] >= 1 for k in ("f", "g", "jac_g", "hess_l"))
     assert data["warm"]["n_var"] == n_var
-    assert [s["label"] for s in data["scaling"]] == ["1x", "2x"]
+    assert [s["label"] for s in data["scaling"]] == ["1x", "2x", "2x<1x"]
     assert data["scaling"][1]["n_intervals"] == 2 * sum(n_int)
+    assert data["scaling"][2]["n_var"] == data["scaling"][1]["n_var"]
     # trapezoidal baseline on the same state points: the same number of variables
     assert data["baseline"]["n_var"] == n_var
-    assert data["baseline_ratio"] > 0
+    assert data["baseline_ratio"] > 0 and data["baseline_cpu_ratio"] > 0
 
 
 def test_bench_rejects_bad_factors(capsys):

@@ -43,7 +43,7 @@ def _run(args: argparse.Namespace) -> int:
         ipopt["max_iter"] = args.max_iter
     rep = run_bench(args.config or _default_config(), quick=args.quick, warm=args.warm,
                     scaling=args.scaling, baseline=args.baseline, factors=args.factors,
-                    ipopt=ipopt,
+                    refine=not args.no_refine, ipopt=ipopt,
                     log=lambda m: print(f"[bench] {m}", file=sys.stderr, flush=True))
     sys.stdout.write(format_report(rep))
     if args.json:
@@ -66,6 +66,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="also solve with the intervals multiplied (see --factors)")
     p.add_argument("--factors", type=_factors, default=(1, 2, 4),
                    help="interval multipliers of --scaling (default 1,2,4)")
+    p.add_argument("--no-refine", action="store_true",
+                   help="--scaling: skip the refined meshes started from the 1x solution")
     p.add_argument("--baseline", action="store_true",
                    help="also solve the straightforward variant (Opti, MX, trapezoidal)")
     p.add_argument("--max-iter", type=int, default=None, help="Ipopt max_iter for every solve")
