@@ -54,6 +54,16 @@ def robustness_table(session, levels: Sequence[tuple[float, float]], seeds: Sequ
                 "failures": sorted({r["final_mode"] or "error" for r in runs
                                     if not r["landed"]}),
             })
+            if name == "tvlqr+ilc":
+                crit = [np.asarray(r["criterion"]) for r in runs]
+                rows[-1]["ilc_criterion_ratio_median"] = float(np.median(
+                    [c[-1] / c[0] for c in crit]))
+                halved = [int(np.argmax(c <= 0.5 * c[0])) + 1 if np.any(c <= 0.5 * c[0])
+                          else None for c in crit]
+                rows[-1]["ilc_halved_share"] = sum(h is not None for h in halved) / len(crit)
+                rows[-1]["ilc_halved_at_trial_median"] = (
+                    float(np.median([h for h in halved if h is not None]))
+                    if any(h is not None for h in halved) else None)
     return rows
 
 
