@@ -138,3 +138,14 @@ def test_sensor_noise_is_seeded(session):
     assert a.criterion == b.criterion and a.criterion != c.criterion
     assert a.criterion > 10 * clean.criterion
     assert a.landed
+
+
+def test_robustness_command_writes_the_table(synthetic_run, tmp_path):
+    out = tmp_path / "rob"
+    assert main(["track", str(synthetic_run), "--robustness", "1", "--levels", "0.1:0.2",
+                 "--trials", "2", "--out", str(out), "--no-plots"]) == 0
+    rows = json.loads((out / "robustness.json").read_text())["rows"]
+    assert [r["controller"] for r in rows] == ["open-loop", "tvlqr", "tvlqr+ilc"]
+    assert all(r["runs"] == 1 and r["mass_error"] == 0.1 for r in rows)
+    assert rows[2]["ilc_criterion_ratio_median"] < 1.0
+    assert "| ±10 % | 0.2 | tvlqr |" in (out / "robustness.md").read_text()
