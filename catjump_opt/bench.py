@@ -125,6 +125,9 @@ class BenchReport:
         asked, the same meshes started from the 1x solution (label ``"<k>x<1x"``).
     baseline : SolveFigures or None
         The straightforward variant (see module docstring).
+    cached_build_s : float
+        NLP + solver setup of a second solve of the same problem through an
+        :class:`~catjump_opt.ocp.solve.SolverCache` [s].
     """
 
     config: str
@@ -133,6 +136,7 @@ class BenchReport:
     warm: SolveFigures | None = None
     scaling: tuple[SolveFigures, ...] = ()
     baseline: SolveFigures | None = None
+    cached_build_s: float = float("nan")
 
     @property
     def baseline_ratio(self) -> float | None:
@@ -156,6 +160,7 @@ class BenchReport:
             "baseline": None if self.baseline is None else self.baseline.to_dict(),
             "baseline_ratio": self.baseline_ratio,
             "baseline_cpu_ratio": self.baseline_cpu_ratio,
+            "cached_build_s": self.cached_build_s,
         }
 
 
@@ -238,6 +243,8 @@ def run_bench(config: str | Path, *, quick: bool = False, warm: bool = False,
     c0 = time.process_time()
     sol = solve_jump(cfg, ipopt=opts)
     cold = _figures("cold", sol, n_int, time.process_time() - c0)
+    say("second build of the same problem (SolverCache)")
+    cached = _cached_build(cfg, sol, opts)
     warm_fig = None
     if warm:
         say(f"warm re-solve, roof +{WARM_ROOF_SHIFT} m")
@@ -267,7 +274,24 @@ def run_bench(config: str | Path, *, quick: bool = False, warm: bool = False,
         say("baseline (Opti, MX, trapezoidal)")
         base = baseline_solve(cfg, opts)
     return BenchReport(config=str(config), quick=quick, cold=cold, warm=warm_fig,
-                       scaling=tuple(table), baseline=base)
+                       scaling=tuple(table), baseline=base, cached_build_s=cached)
+
+
+def _cached_build(cfg: ProblemConfig, sol, opts: Mapping[str, Any]) -> float:
+    """Build time of the second of two solves of ``sol``'s problem sharing a SolverCache."""
+    from catjump_opt.jump.solve import DEFAULT_IPOPT, transcription_of
+    from catjump_opt.ocp.guess import from_result
+    from catjump_opt.ocp.solve import SolverCache, solve
+
+    o = dict(DEFAULT_IPOPT)
+    o.update(cfg.ipopt)
+    o.update(opts)
+    o["max_iter"] = 0
+    cache = SolverCache()
+    guess = from_result(sol.result)
+    tr = transcription_of(cfg)
+    solve(sol.problem.spec, tr, guess, o, cache=cache)
+    return float(solve(sol.problem.spec, tr, guess, o, cache=cache).build_time_s)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -469,6 +493,7 @@ def format_report(rep: BenchReport) -> str:
     out.append(_row("collocation intervals", f"{c.n_intervals}"))
     out.append(_row("build: model + guess [s]", f"{c.model_time_s:.3f}"))
     out.append(_row("build: NLP + solver setup [s]", f"{c.build_time_s:.3f}"))
+    out.append(_row("build again, same spec, cached [s]", f"{rep.cached_build_s:.3f}"))
     out.append(_row("status", c.status))
     out.append(_row("objective", f"{c.objective:.6g}"))
     out.append(_row("Ipopt iterations", f"{c.iterations}"))

@@ -37,7 +37,8 @@ def test_bench_command_prints_every_field(tmp_path, capsys):
     assert rc in (0, 1)  # 3 iterations do not converge: exit 1 is the failed-solve code
     text = capsys.readouterr().out
     for label in ("NLP variables", "NLP constraints", "build: model + guess [s]",
-                  "build: NLP + solver setup [s]", "Ipopt iterations", "solve wall time [s]",
+                  "build: NLP + solver setup [s]", "build again, same spec, cached [s]",
+                  "Ipopt iterations", "solve wall time [s]",
                   "time per iteration [ms]", "function evaluation [s]", "Ipopt internals [s]",
                   "eval f ", "eval g ", "eval grad_f", "eval jac_g", "eval hess_l",
                   "max constraint violation", "peak memory [MB]",
@@ -67,6 +68,7 @@ def test_bench_command_prints_every_field(tmp_path, capsys):
     # trapezoidal baseline on the same state points: the same number of variables
     assert data["baseline"]["n_var"] == n_var
     assert data["baseline_ratio"] > 0 and data["baseline_cpu_ratio"] > 0
+    assert 0 <= data["cached_build_s"] < cold["build_time_s"]
 
 
 def test_bench_rejects_bad_factors(capsys):
