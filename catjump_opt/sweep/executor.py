@@ -91,6 +91,22 @@ def _require_distributed():
     return distributed
 
 
+def _worker_environ() -> dict[str, Any]:
+    """Environment of local worker processes: distributed's defaults without
+    ``MALLOC_TRIM_THRESHOLD_``.
+
+    distributed sets ``MALLOC_TRIM_THRESHOLD_=65536`` to hand memory back to the OS; that
+    freezes glibc's adaptive trim threshold, and CasADi/Ipopt, which allocate a lot, then
+    spend about 20 % more CPU per solve (measured: 5.5 s instead of 4.6 s per roof_direct
+    solve with 3 intervals per phase).  ``OMP_NUM_THREADS=1`` and the like stay.
+    """
+    import dask
+
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {})
+    env["MALLOC_TRIM_THRESHOLD_"] = None  # None: not set (distributed skips None values)
+    return env
+
+
 class DaskExecutor:
     """Run items on Dask distributed.
 
@@ -124,10 +140,13 @@ class DaskExecutor:
                 raise CatjumpError(f"cannot reach the Dask scheduler {self.address}: {e}") \
                     from None
         else:
+            import dask
+
             n = self.workers or os.cpu_count() or 1
-            self._cluster = distributed.LocalCluster(
-                n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                silence_logs=logging.ERROR if self.quiet else logging.WARNING)
+            with dask.config.set({"distributed.nanny.pre-spawn-environ": _worker_environ()}):
+                self._cluster = distributed.LocalCluster(
+                    n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                    silence_logs=logging.ERROR if self.quiet else logging.WARNING)
             self._client = distributed.Client(self._cluster)
         return self
 

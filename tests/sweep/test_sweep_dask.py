@@ -1,5 +1,7 @@
 """The sweep on a real Dask LocalCluster: worker crashes, exactly-once results, resume."""
 
+import os
+
 import cloudpickle
 import dask
 import pytest
@@ -27,6 +29,12 @@ def _square(x):
     return x * x
 
 
+def _environ(_):
+    import os
+
+    return os.environ.get("MALLOC_TRIM_THRESHOLD_"), os.environ.get("OMP_NUM_THREADS")
+
+
 def test_executors_map_unordered_agree():
     items = list(range(7))
     with SerialExecutor() as ex:
@@ -34,6 +42,9 @@ def test_executors_map_unordered_agree():
     with DaskExecutor(workers=2) as ex:
         assert ex.slots == 2
         outs = list(ex.map_unordered(_square, iter(items)))
+        # local workers: one BLAS/OpenMP thread, glibc's adaptive malloc trimming kept
+        (env,) = [o.value for o in ex.map_unordered(_environ, [0])]
+    assert env == (os.environ.get("MALLOC_TRIM_THRESHOLD_"), "1")
     assert {o.item: o.value for o in outs} == serial == {i: i * i for i in items}
     assert all(o.ok for o in outs)
 
