@@ -69,7 +69,8 @@ def robot_segment(name: str, t, q, dq, ddq, tau, forces, knot, params=None) -> S
     )
 
 
-def _atomic_write(path: Path, write) -> None:
+def atomic_write(path: Path, write) -> None:
+    """Write a file through ``write(fh)`` into a temporary file renamed into place."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", text=True)
     try:
@@ -101,7 +102,7 @@ def write_trajectory_csv(path: str | Path, traj: Trajectory,
                 row += [cF or "", cR or ""]
                 w.writerow(row)
 
-    _atomic_write(Path(path), write)
+    atomic_write(Path(path), write)
 
 
 @dataclass(frozen=True)
@@ -181,13 +182,14 @@ def read_trajectory_csv(path: str | Path) -> TrajectoryTable:
     )
 
 
-def _jsonable(v: Any) -> Any:
+def to_jsonable(v: Any) -> Any:
+    """Plain JSON data from numpy values; NaN becomes null, infinities the strings ±inf."""
     if isinstance(v, Mapping):
-        return {str(k): _jsonable(x) for k, x in v.items()}
+        return {str(k): to_jsonable(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
+        return [to_jsonable(x) for x in v]
     if isinstance(v, np.ndarray):
-        return _jsonable(v.tolist())
+        return to_jsonable(v.tolist())
     if isinstance(v, (np.floating, float)):
         f = float(v)
         return f if math.isfinite(f) else (None if math.isnan(f) else ("inf" if f > 0 else "-inf"))
@@ -198,9 +200,10 @@ def _jsonable(v: Any) -> Any:
     return v
 
 
-def write_json(path: str | Path, data: Mapping[str, Any]) -> None:
+def write_json(path: str | Path, data: Mapping[str, Any], sort_keys: bool = False) -> None:
     """Write JSON atomically (non-finite floats become null / "inf")."""
-    _atomic_write(Path(path), lambda fh: json.dump(_jsonable(data), fh, indent=2))
+    atomic_write(Path(path), lambda fh: fh.write(
+        json.dumps(to_jsonable(data), indent=2, sort_keys=sort_keys) + "\n"))
 
 
 def read_json(path: str | Path) -> dict[str, Any]:
