@@ -103,6 +103,9 @@ class ProblemConfig:
         Minimum distance of the landing toe beyond the roof edge [m].
     clearance_smoothing : float
         Smoothing length of the corner clearance [m].
+    torque_rate_weight : float
+        Weight ``w`` of ``w * integral of |dtau/dt|^2`` [s²]; when > 0 the torques become
+        states (controls are their rates), which makes them continuous within each phase.
     ipopt : dict
         Ipopt options passed through.
     raw : dict
@@ -124,6 +127,7 @@ class ProblemConfig:
     initial: Mapping[str, Any] = field(default_factory=dict)
     landing_margin: float = 0.03
     clearance_smoothing: float = 0.005
+    torque_rate_weight: float = 0.0
     ipopt: Mapping[str, Any] = field(default_factory=dict)
     raw: Mapping[str, Any] = field(default_factory=dict)
 
@@ -228,7 +232,7 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     _keys(cfg, {"problem", "robot", "environment", "limits", "initial", "solver", "phases"}, "")
     prob = _table(cfg, "problem", "problem")
     _keys(prob, {"name", "objective", "weights", "transcription", "degree", "landing_margin",
-                 "clearance_smoothing", "description"}, "problem")
+                 "clearance_smoothing", "description", "torque_rate_weight"}, "problem")
     robot = robot_from_table(_table(cfg, "robot", "robot"))
     env: Environment = environment_from_table(_table(cfg, "environment", "environment"))
 
@@ -327,6 +331,8 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
                                nonneg=True),
         clearance_smoothing=_number(prob.get("clearance_smoothing", 0.005),
                                     "problem.clearance_smoothing", positive=True),
+        torque_rate_weight=_number(prob.get("torque_rate_weight", 0.0),
+                                   "problem.torque_rate_weight", nonneg=True),
         ipopt=dict(ipopt),
         raw=dict(cfg),
     )

@@ -13,7 +13,8 @@ def robot_trajectory(problem: JumpProblem, view_traj: Trajectory) -> Trajectory:
     """Redundant-coordinate trajectory (``catjump_opt.io`` layout) from a solution.
 
     ``view_traj`` has one segment per phase in the phase's own view coordinates
-    (``x = [q_v, dq_v]``, ``u = tau``, ``z = ddq_v``), e.g. ``SolveResult.dense(n)``.
+    (``x = [q_v, dq_v]``, ``u = tau``, ``z = ddq_v``; or ``x = [q_v, dq_v, tau]``,
+    ``u = dtau/dt`` with torque states), e.g. ``SolveResult.dense(n)``.
     Toe forces are evaluated from the stance phases' Newton law; they are zero in flight.
     """
     segs = []
@@ -27,14 +28,15 @@ def robot_trajectory(problem: JumpProblem, view_traj: Trajectory) -> Trajectory:
         Q, DQ, DDQ, F = (np.zeros((N, 12)), np.zeros((N, 12)), np.zeros((N, 12)),
                          np.zeros((N, 4)))
         for i in range(N):
-            qv, dqv, ddqv = seg.x[i, :n], seg.x[i, n:], seg.z[i, :n]
+            qv, dqv, ddqv = seg.x[i, :n], seg.x[i, n : 2 * n], seg.z[i, :n]
             Q[i], DQ[i], DDQ[i] = view.state_to_redundant(qv, dqv, ddqv, p)
             if force_fn is not None:
                 f = np.array(force_fn(qv, dqv, ddqv, p)).ravel()
                 o = 0 if view.pinned == "F" else 2
                 F[i, o : o + 2] = f
         params = {k: float(v) for k, v in seg.params.items()}
-        segs.append(robot_segment(pm.name, seg.t, Q, DQ, DDQ, seg.u, F, seg.knot, params))
+        tau = seg.x[:, 2 * n : 2 * n + 6] if seg.x.shape[1] > 2 * n else seg.u
+        segs.append(robot_segment(pm.name, seg.t, Q, DQ, DDQ, tau, F, seg.knot, params))
     return Trajectory(tuple(segs))
 
 

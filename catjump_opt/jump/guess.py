@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from catjump_opt.jump.phases import n_torque_states
 from catjump_opt.jump.poses import PoseTarget, solve_pose
 from catjump_opt.jump.problem import JumpProblem
 from catjump_opt.model.coordinates import redundant_to_minimal, redundant_to_pinned
@@ -171,7 +172,16 @@ def initial_guess(problem: JumpProblem) -> Guess:
             a, b, ca_, cb_, v0, Tf = flights[k - 1]
             v_td = v0 + np.array([0.0, -g]) * Tf
             links[f"impact_{pm.name}"] = -cfg.robot.mass * v_td * 0.5
+    nt = n_torque_states(cfg)
+    if nt:  # torques as states start at zero, their rates too
+        guesses = {k: _with_torque_states(v, nt) for k, v in guesses.items()}
     return Guess(phases=guesses, links=links)
+
+
+def _with_torque_states(g: PhaseGuess, nt: int) -> PhaseGuess:
+    x = g.x
+    return PhaseGuess(x=lambda s, x=x: np.concatenate([x(s), np.zeros(nt)]), u=np.zeros(6),
+                      z=g.z, p=g.p, T=g.T)
 
 
 def _pinned(view, minimal, qm):

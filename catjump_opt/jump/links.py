@@ -43,16 +43,19 @@ def toe_jacobian_minimal(minimal: CoordinateView, chain: str) -> ca.Function:
     return ca.Function("toe", [qm], [toe, ca.jacobian(toe, qm)])
 
 
-def lift_off_link(before: PhaseModel, after: PhaseModel) -> LinkSpec:
-    """Continuity from a stance phase (pinned view) into a flight phase (minimal view)."""
+def lift_off_link(before: PhaseModel, after: PhaseModel, nt: int = 0) -> LinkSpec:
+    """Continuity from a stance phase (pinned view) into a flight phase (minimal view).
+
+    ``nt`` extra states (torques, when they are states) are left free across the link.
+    """
     n, m = before.n, after.n
-    xf = ca.SX.sym("xf", 2 * n)
+    xf = ca.SX.sym("xf", 2 * n + nt)
     pb = ca.SX.sym("pb", 2)
-    x0 = ca.SX.sym("x0", 2 * m)
+    x0 = ca.SX.sym("x0", 2 * m + nt)
     pa = ca.SX.sym("pa", 0)
     w = ca.SX.sym("w", 0)
-    qm, dqm = pinned_to_minimal(before.view)(xf[:n], xf[n:], pb)
-    g = x0 - ca.vertcat(qm, dqm)
+    qm, dqm = pinned_to_minimal(before.view)(xf[:n], xf[n : 2 * n], pb)
+    g = x0[: 2 * m] - ca.vertcat(qm, dqm)
     return LinkSpec(
         name=f"lift_off_{before.name}",
         before=before.name,
@@ -63,18 +66,18 @@ def lift_off_link(before: PhaseModel, after: PhaseModel) -> LinkSpec:
     )
 
 
-def impact_link(before: PhaseModel, after: PhaseModel, mu: float) -> LinkSpec:
+def impact_link(before: PhaseModel, after: PhaseModel, mu: float, nt: int = 0) -> LinkSpec:
     """Inelastic touchdown from a flight phase into a stance phase on toe ``c``."""
     minimal = before.view
     chain = after.view.pinned
     n, m = after.n, minimal.n
-    xf = ca.SX.sym("xf", 2 * m)
+    xf = ca.SX.sym("xf", 2 * m + nt)
     pb = ca.SX.sym("pb", 0)
-    x0 = ca.SX.sym("x0", 2 * n)
+    x0 = ca.SX.sym("x0", 2 * n + nt)
     X = ca.SX.sym("X", 2)
     Lam = ca.SX.sym("Lambda", 2)
-    qm_minus, dqm_minus = xf[:m], xf[m:]
-    qm_after, dqm_plus = pinned_to_minimal(after.view)(x0[:n], x0[n:], X)
+    qm_minus, dqm_minus = xf[:m], xf[m : 2 * m]
+    qm_after, dqm_plus = pinned_to_minimal(after.view)(x0[:n], x0[n : 2 * n], X)
     _, J = toe_jacobian_minimal(minimal, chain)(qm_minus)
     M = minimal.M(qm_minus, ca.SX(0, 1))
     nrm, tan = ca.DM(after.normal), ca.DM(after.tangent)

@@ -24,13 +24,14 @@ import numpy as np
 from catjump_opt.config import PhaseConfig, ProblemConfig
 from catjump_opt.model.contact import ContactMode, surface_normal, surface_tangent
 from catjump_opt.model.coordinates import CoordinateView, pinned_contact_force
-from catjump_opt.model.robot import POINT_NAMES
+from catjump_opt.model.robot import POINT_NAMES, TAU_NAMES
 from catjump_opt.ocp.spec import PathConstraint, PhaseSpec
 
 #: Typical magnitudes used to scale the NLP variables.
 ANGLE_SCALE = 1.0
 VELOCITY_SCALE = 10.0
 ACCEL_SCALE = 200.0
+TORQUE_RATE_SCALE = 20.0  # 1/s: torque rates are scaled by tau_max * this
 #: Points that are toes (checked with the exact block clearance).
 TOE_POINTS = ("F_toe", "R_toe")
 
@@ -82,25 +83,34 @@ def joint_index(view: CoordinateView) -> dict[str, int]:
     return {n: i for i, n in enumerate(view.names) if n[-1] in "234" and n.startswith("th_")}
 
 
+def n_torque_states(cfg: ProblemConfig) -> int:
+    """6 when the torques are states (``problem.torque_rate_weight > 0``), else 0."""
+    return 6 if cfg.torque_rate_weight > 0 else 0
+
+
 def state_bounds(pm: PhaseModel, cfg: ProblemConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Bounds on ``x = [q_v, dq_v]``: joint limits on the joint angles, loose elsewhere."""
+    """Bounds on ``x = [q_v, dq_v(, tau)]``: joint limits on the joint angles, torque limits."""
     n = pm.n
-    lb = np.full(2 * n, -np.inf)
-    ub = np.full(2 * n, np.inf)
+    nt = n_torque_states(cfg)
+    lb = np.full(2 * n + nt, -np.inf)
+    ub = np.full(2 * n + nt, np.inf)
+    lb[2 * n :], ub[2 * n :] = -cfg.tau_max, cfg.tau_max
     for name, i in joint_index(pm.view).items():
         chain, j = name[3], int(name[4]) - 2
         lo, hi = cfg.joint_limits[chain]
         lb[i], ub[i] = lo[j], hi[j]
-    lb[n:], ub[n:] = -60.0, 60.0  # rad/s and m/s: far beyond anything reachable
+    lb[n : 2 * n], ub[n : 2 * n] = -60.0, 60.0  # rad/s and m/s: beyond anything reachable
     return lb, ub
 
 
 def _scales(pm: PhaseModel, cfg: ProblemConfig):
     n = pm.n
-    x_scale = np.concatenate([np.full(n, ANGLE_SCALE), np.full(n, VELOCITY_SCALE)])
+    x_scale = np.concatenate([np.full(n, ANGLE_SCALE), np.full(n, VELOCITY_SCALE),
+                              np.full(n_torque_states(cfg), cfg.tau_max)])
     if pm.view.pinned is None:
         x_scale[0:2] = 0.3  # junction position [m]
-    return x_scale, np.full(6, cfg.tau_max), np.full(n, ACCEL_SCALE)
+    u_scale = np.full(6, cfg.tau_max * (TORQUE_RATE_SCALE if n_torque_states(cfg) else 1.0))
+    return x_scale, u_scale, np.full(n, ACCEL_SCALE)
 
 
 def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig) -> tuple[PathConstraint, ...]:
@@ -126,7 +136,7 @@ def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig) -> tuple[PathConst
         for i in keep
     ])
     n = view.n
-    x = ca.SX.sym("x", 2 * n)
+    x = ca.SX.sym("x", 2 * n + n_torque_states(cfg))
     u = ca.SX.sym("u", 6)
     z = ca.SX.sym("z", n)
     sub = ca.Function("pts", [qv, p], [floor, block])
@@ -158,13 +168,16 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
     """
     view, mode = pm.view, pm.mode
     n = view.n
-    x = ca.SX.sym("x", 2 * n)
+    nt = n_torque_states(cfg)
+    x = ca.SX.sym("x", 2 * n + nt)
     u = ca.SX.sym("u", 6)
     z = ca.SX.sym("z", n)
     p = ca.SX.sym("p", view.n_params)
-    q, dq = x[:n], x[n:]
-    residual = view.implicit_dynamics(mode)(q, dq, z, u, ca.SX(0, 1), p)
-    dynamics = ca.Function(f"dyn_{pm.name}", [x, u, z, p], [ca.vertcat(dq, z)])
+    q, dq = x[:n], x[n : 2 * n]
+    tau = x[2 * n :] if nt else u
+    residual = view.implicit_dynamics(mode)(q, dq, z, tau, ca.SX(0, 1), p)
+    xdot = ca.vertcat(dq, z, u) if nt else ca.vertcat(dq, z)
+    dynamics = ca.Function(f"dyn_{pm.name}", [x, u, z, p], [xdot])
     x_scale, u_scale, z_scale = _scales(pm, cfg)
     path = [PathConstraint(
         "equations_of_motion",
@@ -197,25 +210,29 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
         w_effort, w_time = 1.0, 0.0
     else:
         w_effort, w_time = cfg.weights["effort"], cfg.weights["time"]
-    running = ca.Function(f"L_{pm.name}", [x, u, z, p], [w_effort * ca.sumsqr(u)])
-    x0 = ca.SX.sym("x0", 2 * n)
-    xf = ca.SX.sym("xf", 2 * n)
+    effort = w_effort * ca.sumsqr(tau)
+    if nt:
+        effort += cfg.torque_rate_weight * ca.sumsqr(u)
+    running = ca.Function(f"L_{pm.name}", [x, u, z, p], [effort])
+    x0 = ca.SX.sym("x0", 2 * n + nt)
+    xf = ca.SX.sym("xf", 2 * n + nt)
     T = ca.SX.sym("T")
     terminal = ca.Function(f"Phi_{pm.name}", [x0, xf, p, T], [w_time * T])
     return PhaseSpec(
         name=pm.name,
-        x_names=tuple(view.names) + tuple(f"d_{s}" for s in view.names),
-        u_names=("tau_F2", "tau_F3", "tau_F4", "tau_R2", "tau_R3", "tau_R4"),
+        x_names=tuple(view.names) + tuple(f"d_{s}" for s in view.names)
+        + (TAU_NAMES if nt else ()),
+        u_names=tuple(f"d_{t}" for t in TAU_NAMES) if nt else TAU_NAMES,
         z_names=tuple(f"dd_{s}" for s in view.names),
         p_names=(("X", "Y") if view.pinned else ()),
         dynamics=dynamics,
         n_intervals=pm.config.intervals,
         duration=pm.config.duration,
         x_bounds=state_bounds(pm, cfg),
-        u_bounds=(np.full(6, -cfg.tau_max), np.full(6, cfg.tau_max)),
+        u_bounds=None if nt else (np.full(6, -cfg.tau_max), np.full(6, cfg.tau_max)),
         p_bounds=p_bounds,
         path=tuple(path),
-        running_cost=running if w_effort > 0 else None,
+        running_cost=running if (w_effort > 0 or nt) else None,
         terminal_cost=terminal if w_time > 0 else None,
         x_scale=x_scale,
         u_scale=u_scale,

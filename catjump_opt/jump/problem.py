@@ -9,7 +9,7 @@ import numpy as np
 
 from catjump_opt.config import DEFAULT_CROUCH, ProblemConfig
 from catjump_opt.jump.links import impact_link, lift_off_link
-from catjump_opt.jump.phases import PhaseModel, build_phase
+from catjump_opt.jump.phases import PhaseModel, build_phase, n_torque_states
 from catjump_opt.model.contact import ContactMode
 from catjump_opt.model.coordinates import CoordinateView, build_view, redundant_to_pinned
 from catjump_opt.ocp.spec import ProblemSpec
@@ -129,15 +129,18 @@ def build_jump_problem(cfg: ProblemConfig) -> JumpProblem:
             p_bounds = _anchor_bounds(cfg, pm, i == 0, q0)
         if i == 0:
             qp, _ = redundant_to_pinned(pm.view.pinned, q0)
+            nt = n_torque_states(cfg)
             x0 = np.concatenate([np.array(qp).ravel(), np.zeros(pm.n)])
-            x0_bounds = (x0, x0.copy())
+            x0_bounds = (np.concatenate([x0, np.full(nt, -cfg.tau_max)]),
+                         np.concatenate([x0, np.full(nt, cfg.tau_max)]))
         specs.append(build_phase(pm, cfg, last=i == len(models) - 1, p_bounds=p_bounds,
                                  x0_bounds=x0_bounds))
     links = []
     for before, after in zip(models[:-1], models[1:], strict=True):
         if after.config.is_flight:
-            links.append(lift_off_link(before, after))
+            links.append(lift_off_link(before, after, n_torque_states(cfg)))
         else:
-            links.append(impact_link(before, after, cfg.env.mu(after.config.surface)))
+            links.append(impact_link(before, after, cfg.env.mu(after.config.surface),
+                                     n_torque_states(cfg)))
     spec = ProblemSpec(phases=tuple(specs), links=tuple(links))
     return JumpProblem(cfg, spec, tuple(models), views, q0, source)

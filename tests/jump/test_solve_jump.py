@@ -162,3 +162,18 @@ def test_failed_solve_writes_files_marked_failed(tmp_path, capsys):
     assert (out / "trajectory.csv").exists()
     captured = capsys.readouterr()
     assert "FAILED" in captured.err
+
+
+def test_torque_rate_option_makes_the_reference_consistent_between_knots(tmp_path):
+    """With torques as states (problem.torque_rate_weight > 0) the push force stays >= 0 on
+    interpolated rows too (the default transcription only guarantees it at the knots)."""
+    text = (ROOT / "problems/wall_roof_jump.toml").read_text().replace(
+        'objective = "effort"', 'objective = "effort"\ntorque_rate_weight = 1e-4')
+    cfg = tmp_path / "smooth.toml"
+    cfg.write_text(text)
+    out = tmp_path / "smooth"
+    assert main(["solve", str(cfg), "--out", str(out), "--quiet", "--no-plots"]) == 0
+    assert check_run(out).passed
+    tab = read_trajectory_csv(out / "trajectory.csv")
+    push = np.array([p == "push" for p in tab.phase])
+    assert tab["f_R_y"][push].min() > -1e-6
