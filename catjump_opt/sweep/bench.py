@@ -7,6 +7,8 @@ Each mode runs into a fresh folder ``DIR/<mode>``; the figures go to ``DIR/bench
 stdout:
 
 * speed-up = wall time serial / wall time Dask, both cold (the same solves);
+* the machine's parallel efficiency just before each mode (busy loops in ``--workers``
+  processes, :func:`parallel_efficiency`): other load on the machine caps the speed-up;
 * warm-start effect = Ipopt iterations of the warm run vs the cold run, per point and in total.
 """
 
@@ -26,6 +28,28 @@ from catjump_opt.sweep.spec import load_sweep
 
 MODES = ("dask-cold", "dask-warm", "serial-cold", "serial-warm")
 DEFAULT_BASE = Path(__file__).resolve().parents[2] / "problems" / "roof_direct.toml"
+
+
+def _spin(n: int) -> float:
+    t = time.perf_counter()
+    x = 0
+    for i in range(n):
+        x += i * i
+    return time.perf_counter() - t
+
+
+def parallel_efficiency(workers: int, n: int = 10_000_000) -> float:
+    """Calibration of the machine at this moment: ``workers`` x (time of one busy loop) /
+    (time of ``workers`` such loops in parallel processes).  ~``workers`` on an idle machine;
+    less when other processes compete for the cores.  The sweep's speed-up cannot beat it."""
+    import multiprocessing as mp
+
+    one = _spin(n)
+    with mp.get_context("spawn").Pool(workers) as pool:
+        t = time.perf_counter()
+        pool.map(_spin, [n] * workers)
+        many = time.perf_counter() - t
+    return workers * one / many
 
 
 def _sweep_file(folder: Path, base: Path, points: int, intervals: int) -> Path:
@@ -48,6 +72,7 @@ def run_bench(out: Path, points: int = 16, workers: int = 2, intervals: int = 3,
     figures: dict = {"points": points, "workers": workers, "intervals": intervals,
                      "base": str(base), "cpu_count": os.cpu_count(), "modes": {}}
     for mode in modes:
+        figures.setdefault("parallel_efficiency_before", {})[mode] = parallel_efficiency(workers)
         kind, warmth = mode.split("-")
         folder = out / mode
         if folder.exists():
@@ -115,6 +140,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"unknown mode(s) {bad}; choose from {MODES}")
     out = args.out or Path(tempfile.mkdtemp(prefix="catjump_sweep_bench_"))
     figures = run_bench(out, args.points, args.workers, args.intervals, args.base, modes)
+    print("machine parallel efficiency (busy loops in", args.workers, "processes):",
+          ", ".join(f"{v:.2f}" for v in figures["parallel_efficiency_before"].values()))
     for k in ("speedup_cold", "speedup_cold_cpu_bound_estimate", "speedup_warm",
               "iteration_ratio_serial", "iteration_ratio_dask"):
         if k in figures:
