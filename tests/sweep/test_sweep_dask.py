@@ -2,8 +2,6 @@
 
 import os
 
-import cloudpickle
-import dask
 import pytest
 import sweep_helpers as h
 
@@ -13,6 +11,9 @@ from catjump_opt.sweep.spec import parse_sweep
 from catjump_opt.sweep.table import read_results
 
 pytest.importorskip("distributed")
+import cloudpickle  # noqa: E402  (a dependency of distributed)
+import dask  # noqa: E402
+
 cloudpickle.register_pickle_by_value(h)  # the workers cannot import the tests folder
 
 YS = [0.3, 0.4, 0.5, 0.6, 0.65, 0.75]
