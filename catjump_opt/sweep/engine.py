@@ -189,7 +189,7 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, solve_point: SolvePoint | Non
 
     previous = table.read()
     kept = [r for r in previous if r.get("status") != "error"]
-    if len(kept) != len(previous):
+    if len(kept) != len(previous) or table.dropped_lines:
         table.rewrite(kept)
     done: dict[str, dict[str, Any]] = {r["key"]: r for r in kept}
     for key, p in by_key.items():  # rows that reached points/ but not the table

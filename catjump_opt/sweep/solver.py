@@ -47,7 +47,8 @@ class JumpPointSolver:
         from catjump_opt.jump.solve import load_warm_start, solve_jump, write_run
 
         cfg = parse_config(config)
-        guess = load_warm_start(warm_dir) if warm_dir else None
+        usable = warm_dir is not None and (Path(warm_dir) / "warm_start.pkl").exists()
+        guess = load_warm_start(warm_dir) if usable else None  # a deleted source: cold
         sol = solve_jump(cfg, warm_start=guess, ipopt=dict(self.ipopt))
         total = sol.result.iterations
         cold_iters = None if guess is not None else sol.result.iterations

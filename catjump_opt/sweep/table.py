@@ -99,6 +99,8 @@ class ResultsTable:
     def __init__(self, path: str | Path, columns: Sequence[str]):
         self.path = Path(path)
         self.columns = tuple(columns)
+        #: Lines cut by a crash that the last :meth:`read` skipped.
+        self.dropped_lines = 0
 
     def read(self) -> list[dict[str, Any]]:
         """Rows already in the file (parsed), ``[]`` if there is none.
@@ -108,6 +110,7 @@ class ResultsTable:
         CatjumpError
             If the file's header differs (another sweep wrote it).
         """
+        self.dropped_lines = 0
         if not self.path.exists():
             return []
         with self.path.open(newline="") as fh:
@@ -121,6 +124,7 @@ class ResultsTable:
             rows = []
             for line in reader:
                 if len(line) != len(self.columns):  # a line cut by a crash
+                    self.dropped_lines += 1
                     continue
                 rows.append({c: parse_cell(c, t) for c, t in zip(self.columns, line,
                                                                   strict=True)})

@@ -131,6 +131,8 @@ def test_rows_cached_by_a_worker_but_not_in_the_table_are_recovered(tmp_path):
     assert h.count_calls(tmp_path / "fake", "start") == {p.key: 1 for p in spec.points}
     rows = read_results(out / "results.csv")
     assert sorted(r["key"] for r in rows) == sorted(p.key for p in spec.points)
+    text = (out / "results.csv").read_text()
+    assert text.count("\n") == len(spec.points) + 1  # the cut line is gone from the file
     cached = json.loads((out / "points" / f"{spec.points[0].key}.json").read_text())
     assert cached["objective"] == pytest.approx(h.expected(spec.points[0].config)["objective"])
 
