@@ -10,10 +10,11 @@
    speed, clipped into the phase's duration bounds); joints and body angle interpolate linearly,
    the junction rides along with the centre of mass.
 3. **Stances.**  Cubic Hermite interpolation in the stance's pinned coordinates between its
-   touchdown pose (at rest after the impact) and its lift-off pose, whose velocity is the
-   minimum-norm joint velocity giving the next flight's launch velocity.
+   touchdown pose, with the post-impact velocity that the impact map gives for the arriving
+   flight's velocity, and its lift-off pose, with the velocity closest (least squares) to the
+   next flight's start velocity.
 4. Torques start at zero; accelerations are the derivatives of the interpolated velocities;
-   impulses are the momentum change estimated from the arcs.
+   impulses are those of the impact map.
 """
 
 from __future__ import annotations
@@ -151,14 +152,20 @@ def initial_guess(problem: JumpProblem) -> Guess:
         view = pm.view
         qp_a, anchor = _pinned(view, minimal, td)
         qp_b, _ = _pinned(view, minimal, lo)
+        dq_a = np.zeros(view.n)
         dq_b = np.zeros(view.n)
-        if k + 1 < len(phases):
-            v0 = flights[k + 1][4]
-            Jc = _com_jacobian(view, qp_b, anchor)
-            dq_b = np.linalg.lstsq(Jc, v0, rcond=None)[0]
+        if k + 1 < len(phases):  # lift-off velocity = the next flight's start velocity
+            dq_b = np.linalg.lstsq(_pinned_to_minimal_jacobian(view, qp_b, anchor),
+                                   _flight_velocity(flights[k + 1], 0.0, g), rcond=None)[0]
+        if k > 0:  # post-impact velocity from the impact map of the previous flight's end
+            dqm_plus, impulse = _impact(minimal, td, _flight_velocity(flights[k - 1], 1.0, g),
+                                        view.pinned)
+            dq_a = np.linalg.lstsq(_pinned_to_minimal_jacobian(view, qp_a, anchor), dqm_plus,
+                                   rcond=None)[0]
+            links[f"impact_{pm.name}"] = impulse
         lo_T, hi_T = pm.config.duration
         T = _mid(lo_T, hi_T, 0.2 if k == 0 else 0.1)
-        ev = _hermite(qp_a, qp_b, np.zeros(view.n), dq_b, T)
+        ev = _hermite(qp_a, qp_b, dq_a, dq_b, T)
 
         def x_of(s, ev=ev):
             pos, vel, _ = ev(s)
@@ -168,10 +175,6 @@ def initial_guess(problem: JumpProblem) -> Guess:
             return ev(s)[2]
 
         guesses[pm.name] = PhaseGuess(x=x_of, u=np.zeros(6), z=z_of, p=anchor, T=T)
-        if k > 0:
-            a, b, ca_, cb_, v0, Tf = flights[k - 1]
-            v_td = v0 + np.array([0.0, -g]) * Tf
-            links[f"impact_{pm.name}"] = -cfg.robot.mass * v_td * 0.5
     nt = n_torque_states(cfg)
     if nt:  # torques as states start at zero, their rates too
         guesses = {k: _with_torque_states(v, nt) for k, v in guesses.items()}
@@ -184,18 +187,33 @@ def _with_torque_states(g: PhaseGuess, nt: int) -> PhaseGuess:
                       z=g.z, p=g.p, T=g.T)
 
 
+def _flight_velocity(flight, s: float, g: float) -> np.ndarray:
+    """Minimal-coordinate velocity (9,) of the ballistic flight guess at normalised time s."""
+    a, b, ca_, cb_, v0, T = flight
+    dc = v0 + np.array([0.0, -g]) * s * T
+    doff = ((b[0:2] - cb_) - (a[0:2] - ca_)) / T
+    return np.concatenate([dc + doff, (b[2:] - a[2:]) / T])
+
+
+def _pinned_to_minimal_jacobian(view, qp, anchor) -> np.ndarray:
+    """d q_minimal / d q_pinned (9 x 7) at ``qp`` (the velocity map is linear in dq_p)."""
+    from catjump_opt.jump.links import pinned_to_minimal
+
+    f = pinned_to_minimal(view)
+    return np.column_stack([_np(f(qp, e, anchor)[1]) for e in np.eye(view.n)])
+
+
+def _impact(minimal, qm, dqm_minus, chain):
+    """Post-impact minimal velocity and world impulse of toe ``chain`` (no-slip impact)."""
+    from catjump_opt.jump.links import toe_jacobian_minimal
+
+    M = np.array(minimal.M(qm, []))
+    J = np.array(toe_jacobian_minimal(minimal, chain)(qm)[1])
+    K = np.block([[M, -J.T], [J, np.zeros((2, 2))]])
+    sol = np.linalg.solve(K, np.concatenate([M @ dqm_minus, np.zeros(2)]))
+    return sol[:9], sol[9:]
+
+
 def _pinned(view, minimal, qm):
     qp, anchor = redundant_to_pinned(view.pinned, _np(minimal.to_redundant(qm, [])))
     return _np(qp), _np(anchor)
-
-
-def _com_jacobian(view, qp, anchor):
-    h = 1e-6
-    J = np.zeros((2, view.n))
-    for i in range(view.n):
-        e = np.zeros(view.n)
-        e[i] = h
-        J[:, i] = (_np(view.com(qp + e, anchor)) - _np(view.com(qp - e, anchor))) / (2 * h)
-    return J
-
-
