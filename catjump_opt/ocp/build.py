@@ -439,6 +439,15 @@ def build(problem: ProblemSpec, transcription: Transcription,
         rest_parts.append(expr)
         rest_rows.append(np.arange(len(rows) - n, len(rows)))
 
+    def add_rest_group(expr: ca.MX, n: int, lb: Any, ub: Any, owner: str, node: int | None,
+                       name: str) -> None:
+        """One named group of non-interval constraint rows: values, bounds, names, rest."""
+        g_parts.append(expr)
+        lbg.append(_bvec(lb, n))
+        ubg.append(_bvec(ub, n))
+        rows.extend(RowInfo(owner, node, name, m, str(m)) for m in range(n))
+        add_rest(expr, n)
+
     for i, ph in enumerate(problem.phases):
         lay = layouts[ph.name]
         b = lay.blocks()
@@ -542,23 +551,15 @@ def build(problem: ProblemSpec, transcription: Transcription,
             if c.where == "all" and not tr.shares_end_uz:
                 continue
             fn = problem.function(f"phases[{i}].path[{ci}].fn")
-            g_parts.append(fn(xf, uf, zf, p))
-            n = fn.numel_out(0)
-            lbg.append(_bvec(c.lb, n))
-            ubg.append(_bvec(c.ub, n))
-            rows.extend(RowInfo(ph.name, last, c.name, m, str(m)) for m in range(n))
-            add_rest(g_parts[-1], n)
+            add_rest_group(fn(xf, uf, zf, p), fn.numel_out(0), c.lb, c.ub, ph.name, last,
+                           c.name)
 
         # boundary constraints and terminal cost
         x0 = X[:, 0]
         for ci, c in enumerate(ph.boundary):
             fn = problem.function(f"phases[{i}].boundary[{ci}].fn")
-            g_parts.append(fn(x0, xf, p, T))
-            n = fn.numel_out(0)
-            lbg.append(_bvec(c.lb, n))
-            ubg.append(_bvec(c.ub, n))
-            rows.extend(RowInfo(ph.name, None, c.name, m, str(m)) for m in range(n))
-            add_rest(g_parts[-1], n)
+            add_rest_group(fn(x0, xf, p, T), fn.numel_out(0), c.lb, c.ub, ph.name, None,
+                           c.name)
         phi = problem.function(f"phases[{i}].terminal_cost")
         if phi is not None:
             J = J + phi(x0, xf, p, T)
@@ -575,16 +576,12 @@ def build(problem: ProblemSpec, transcription: Transcription,
         fn = problem.function(f"links[{j}].fn")
         _, xfb, pbf, _ = ends[lk.before]
         x0a, _, paf, _ = ends[lk.after]
-        g_parts.append(fn(xfb, pbf, x0a, paf, V[sl]))
         cost = problem.function(f"links[{j}].cost")
         if cost is not None:
             J = J + cost(xfb, pbf, x0a, paf, V[sl])
             J_rest = J_rest + cost(xfb, pbf, x0a, paf, V[sl])
-        n = fn.numel_out(0)
-        lbg.append(_bvec(lk.lb, n))
-        ubg.append(_bvec(lk.ub, n))
-        rows.extend(RowInfo(lk.name, None, lk.name, m, str(m)) for m in range(n))
-        add_rest(g_parts[-1], n)
+        add_rest_group(fn(xfb, pbf, x0a, paf, V[sl]), fn.numel_out(0), lk.lb, lk.ub, lk.name,
+                       None, lk.name)
     if problem.total_duration is not None:
         g_parts.append(sum(T_all[1:], T_all[0]))
         lbg.append(np.array([float(problem.total_duration[0])]))
