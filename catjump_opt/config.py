@@ -57,12 +57,15 @@ class PhaseConfig:
         Bounds of the phase duration [s].
     intervals : int
         Number of collocation intervals.
+    mesh : tuple of float or None
+        Relative interval lengths (normalised by the engine); ``None`` is uniform.
     """
 
     name: str
     contact: str
     duration: tuple[float, float]
     intervals: int
+    mesh: tuple[float, ...] | None = None
 
     @property
     def is_flight(self) -> bool:
@@ -89,6 +92,9 @@ class ProblemConfig:
     phases : tuple of PhaseConfig
     tau_max : float
         Motor torque limit [N·m] for all six motors.
+    torque_rate_max : float
+        Bound of every motor's torque rate [N·m/s] (needs torques as states, see
+        ``torque_rate_weight``); ``inf`` by default.
     joint_limits : dict chain -> ((lo2, lo3, lo4), (hi2, hi3, hi4)) [rad]
     objective : str
         ``'effort'`` (integral of squared torques [N²·m²·s]), ``'time'`` (total duration [s]) or
@@ -106,6 +112,9 @@ class ProblemConfig:
     torque_rate_weight : float
         Weight ``w`` of ``w * integral of |dtau/dt|^2`` [s²]; when > 0 the torques become
         states (controls are their rates), which makes them continuous within each phase.
+    normal_force_margin : float
+        Lower bound of every stance's normal force, as a fraction of the robot's weight m g,
+        at every collocation point except a lift-off (where the force is zero).
     ipopt : dict
         Ipopt options passed through.
     raw : dict
@@ -117,6 +126,7 @@ class ProblemConfig:
     env: Environment
     phases: tuple[PhaseConfig, ...]
     tau_max: float = 10.0
+    torque_rate_max: float = math.inf
     joint_limits: Mapping[str, tuple[tuple[float, ...], tuple[float, ...]]] = field(
         default_factory=lambda: dict(DEFAULT_JOINT_LIMITS)
     )
@@ -128,6 +138,7 @@ class ProblemConfig:
     landing_margin: float = 0.03
     clearance_smoothing: float = 0.005
     torque_rate_weight: float = 0.0
+    normal_force_margin: float = 0.0
     ipopt: Mapping[str, Any] = field(default_factory=dict)
     raw: Mapping[str, Any] = field(default_factory=dict)
 
@@ -166,7 +177,7 @@ def _phase(entry: Any, i: int) -> PhaseConfig:
     path = f"phases[{i}]"
     if not isinstance(entry, dict):
         raise ConfigError(path, "expected a table")
-    _keys(entry, {"name", "contact", "duration", "intervals"}, path)
+    _keys(entry, {"name", "contact", "duration", "intervals", "mesh"}, path)
     name = entry.get("name")
     if not isinstance(name, str) or not name.isidentifier():
         raise ConfigError(f"{path}.name", f"expected an identifier-like string, got {name!r}")
@@ -196,7 +207,14 @@ def _phase(entry: Any, i: int) -> PhaseConfig:
     n = entry.get("intervals", 10)
     if isinstance(n, bool) or not isinstance(n, int) or n < 1 or n > 1000:
         raise ConfigError(f"{path}.intervals", f"expected an integer in [1, 1000], got {n!r}")
-    return PhaseConfig(name=name, contact=contact, duration=(lo, hi), intervals=n)
+    mesh = entry.get("mesh")
+    if mesh is not None:
+        if not isinstance(mesh, list) or len(mesh) != n:
+            raise ConfigError(f"{path}.mesh",
+                              f"expected a list of {n} relative interval lengths (one per "
+                              f"interval), got {mesh!r}")
+        mesh = tuple(_number(v, f"{path}.mesh[{j}]", positive=True) for j, v in enumerate(mesh))
+    return PhaseConfig(name=name, contact=contact, duration=(lo, hi), intervals=n, mesh=mesh)
 
 
 def check_sequence(phases: tuple[PhaseConfig, ...]) -> None:
@@ -232,13 +250,20 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     _keys(cfg, {"problem", "robot", "environment", "limits", "initial", "solver", "phases"}, "")
     prob = _table(cfg, "problem", "problem")
     _keys(prob, {"name", "objective", "weights", "transcription", "degree", "landing_margin",
-                 "clearance_smoothing", "description", "torque_rate_weight"}, "problem")
+                 "clearance_smoothing", "description", "torque_rate_weight",
+                 "normal_force_margin"}, "problem")
     robot = robot_from_table(_table(cfg, "robot", "robot"))
     env: Environment = environment_from_table(_table(cfg, "environment", "environment"))
 
     lim = _table(cfg, "limits", "limits")
-    _keys(lim, {"tau_max", "joint_min", "joint_max"}, "limits")
+    _keys(lim, {"tau_max", "joint_min", "joint_max", "torque_rate_max"}, "limits")
     tau_max = _number(lim.get("tau_max", 10.0), "limits.tau_max", positive=True)
+    rate_max = (_number(lim["torque_rate_max"], "limits.torque_rate_max", positive=True)
+                if "torque_rate_max" in lim else math.inf)
+    if math.isfinite(rate_max) and _number(prob.get("torque_rate_weight", 0.0),
+                                           "problem.torque_rate_weight", nonneg=True) == 0:
+        raise ConfigError("limits.torque_rate_max",
+                          "needs the torques as states: set problem.torque_rate_weight > 0")
     jl = {c: (tuple(DEFAULT_JOINT_LIMITS[c][0]), tuple(DEFAULT_JOINT_LIMITS[c][1]))
           for c in ("F", "R")}
     for key, side in (("joint_min", 0), ("joint_max", 1)):
@@ -277,7 +302,8 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
         raise ConfigError("problem.degree", f"expected an integer in [1, 9], got {degree!r}")
 
     init = _table(cfg, "initial", "initial")
-    _keys(init, {"posture", "rear_toe_x", "direction", "joints"}, "initial")
+    _keys(init, {"posture", "rear_toe_x", "direction", "joints", "release_accel",
+                 "min_normal_force", "max_start_accel"}, "initial")
     posture = init.get("posture", "manipulability")
     if posture not in ("manipulability", "joints"):
         raise ConfigError("initial.posture",
@@ -320,19 +346,28 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
         env=env,
         phases=phases,
         tau_max=tau_max,
+        torque_rate_max=rate_max,
         joint_limits=jl,
         objective=objective,
         weights=weights,
         transcription=tr,
         degree=degree,
         initial={"posture": posture, "rear_toe_x": rear_toe_x, "direction": direction,
-                 "joints": joints},
+                 "joints": joints,
+                 "release_accel": _number(init.get("release_accel", 5.0),
+                                          "initial.release_accel", nonneg=True),
+                 "min_normal_force": _number(init.get("min_normal_force", 0.1),
+                                             "initial.min_normal_force", nonneg=True),
+                 "max_start_accel": _number(init.get("max_start_accel", 100.0),
+                                            "initial.max_start_accel", positive=True)},
         landing_margin=_number(prob.get("landing_margin", 0.03), "problem.landing_margin",
                                nonneg=True),
         clearance_smoothing=_number(prob.get("clearance_smoothing", 0.005),
                                     "problem.clearance_smoothing", positive=True),
         torque_rate_weight=_number(prob.get("torque_rate_weight", 0.0),
                                    "problem.torque_rate_weight", nonneg=True),
+        normal_force_margin=_number(prob.get("normal_force_margin", 0.0),
+                                    "problem.normal_force_margin", nonneg=True),
         ipopt=dict(ipopt),
         raw=dict(cfg),
     )

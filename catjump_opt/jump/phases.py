@@ -193,6 +193,11 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
         weight = cfg.robot.mass * cfg.robot.g
         path.append(PathConstraint(
             "normal_force", ca.Function(f"fn_{pm.name}", [x, u, z, p], [fn / weight]), 0.0, np.inf))
+        if cfg.normal_force_margin > 0:
+            path.append(PathConstraint(
+                "normal_force_margin",
+                ca.Function(f"fnm_{pm.name}", [x, u, z, p], [fn / weight]),
+                cfg.normal_force_margin, np.inf, where="interior"))
         path.append(PathConstraint(
             "friction_cone",
             ca.Function(f"cone_{pm.name}", [x, u, z, p],
@@ -227,9 +232,11 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
         p_names=(("X", "Y") if view.pinned else ()),
         dynamics=dynamics,
         n_intervals=pm.config.intervals,
+        mesh=pm.config.mesh,
         duration=pm.config.duration,
         x_bounds=state_bounds(pm, cfg),
-        u_bounds=None if nt else (np.full(6, -cfg.tau_max), np.full(6, cfg.tau_max)),
+        u_bounds=(np.full(6, -cfg.torque_rate_max), np.full(6, cfg.torque_rate_max)) if nt
+        else (np.full(6, -cfg.tau_max), np.full(6, cfg.tau_max)),
         p_bounds=p_bounds,
         path=tuple(path),
         running_cost=running if (w_effort > 0 or nt) else None,

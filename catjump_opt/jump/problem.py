@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
+import casadi as ca
 import numpy as np
 
 from catjump_opt.config import DEFAULT_CROUCH, ProblemConfig
@@ -12,7 +13,8 @@ from catjump_opt.jump.links import impact_link, lift_off_link
 from catjump_opt.jump.phases import PhaseModel, build_phase, n_torque_states
 from catjump_opt.model.contact import ContactMode
 from catjump_opt.model.coordinates import CoordinateView, build_view, redundant_to_pinned
-from catjump_opt.ocp.spec import ProblemSpec
+from catjump_opt.model.robot import POINT_NAMES
+from catjump_opt.ocp.spec import BoundaryConstraint, ProblemSpec
 
 
 @dataclass(frozen=True)
@@ -133,8 +135,13 @@ def build_jump_problem(cfg: ProblemConfig) -> JumpProblem:
             x0 = np.concatenate([np.array(qp).ravel(), np.zeros(pm.n)])
             x0_bounds = (np.concatenate([x0, np.full(nt, -cfg.tau_max)]),
                          np.concatenate([x0, np.full(nt, cfg.tau_max)]))
-        specs.append(build_phase(pm, cfg, last=i == len(models) - 1, p_bounds=p_bounds,
-                                 x0_bounds=x0_bounds))
+        spec_i = build_phase(pm, cfg, last=i == len(models) - 1, p_bounds=p_bounds,
+                             x0_bounds=x0_bounds)
+        if i == 0 and not pm.config.is_flight and n_torque_states(cfg):
+            spec_i = replace(spec_i, boundary=spec_i.boundary
+                             + start_constraints(pm, cfg, x0_bounds[0][: 2 * pm.n],
+                                                 p_bounds[0]))
+        specs.append(spec_i)
     links = []
     for before, after in zip(models[:-1], models[1:], strict=True):
         if after.config.is_flight:
@@ -144,3 +151,63 @@ def build_jump_problem(cfg: ProblemConfig) -> JumpProblem:
                                      n_torque_states(cfg)))
     spec = ProblemSpec(phases=tuple(specs), links=tuple(links))
     return JumpProblem(cfg, spec, tuple(models), views, q0, source)
+
+
+def start_constraints(pm: PhaseModel, cfg: ProblemConfig, x0: np.ndarray,
+                      anchor: np.ndarray) -> tuple[BoundaryConstraint, ...]:
+    """Consistency of the crouch at ``t = 0``, where the double stance ends.
+
+    The robot starts at rest with both toes on the floor and the first phase keeps only one
+    of them: at ``t = 0`` the released toe must accelerate away from the floor (at least
+    ``initial.release_accel`` [m/s²]) and the kept toe must press on it (normal force at least
+    ``initial.min_normal_force`` × m g) inside its friction cone.  Otherwise a simulator
+    started from the crouch puts the released toe straight back on the floor (seen: a touchdown
+    after 0.4 µs and a contact paradox) or lifts the kept one.  Every coordinate's
+    acceleration at ``t = 0`` is bounded by ``initial.max_start_accel`` [rad/s², m/s²]: the
+    light distal links with joint friction have ~1 ms time constants, and a start far from
+    their quasi-static motion is a transient no collocation interval of tens of ms resolves
+    (the followed motion then lags the reference by 0.15 rad within 10 ms).
+
+    At rest and in the fixed crouch, the accelerations are affine in the initial torques,
+    ``ddq0 = M0⁻¹ (B0 tau0 - h0)`` with numeric ``M0``, so these are linear constraints on
+    ``tau0`` — which is a decision variable only when the torques are states
+    (``problem.torque_rate_weight > 0``); without torque states they are not applied.
+    """
+    view, n = pm.view, pm.n
+    q0 = ca.DM(x0[:n])
+    p0 = ca.DM(anchor)
+    xs = ca.SX.sym("x0", 2 * n + 6)
+    xf = ca.SX.sym("xf", 2 * n + 6)
+    p = ca.SX.sym("p", view.n_params)
+    T = ca.SX.sym("T")
+    tau0 = xs[2 * n:]
+    M0 = np.array(view.M(q0, p0))
+    zero = ca.DM.zeros(n)
+    r0 = view.implicit_dynamics(pm.mode)(q0, zero, zero, tau0, ca.DM(0, 1), p0)
+    ddq0 = -ca.DM(np.linalg.inv(M0)) @ r0
+    weight = cfg.robot.mass * cfg.robot.g
+    f = pm.toe_force()(q0, zero, ddq0, p0)
+    nrm, tan = ca.DM(pm.normal), ca.DM(pm.tangent)
+    fn, ft = ca.dot(nrm, f) / weight, ca.dot(tan, f) / weight
+    mu = cfg.env.mu(pm.config.surface)
+    other = "F" if view.pinned == "R" else "R"
+    k = POINT_NAMES.index(f"{other}_toe")
+    qv = ca.SX.sym("qv", n)
+    J = ca.Function("J", [qv], [ca.jacobian(view.points(qv, p0)[1, k], qv)])(q0)
+    a_up = J @ ddq0  # floor normal = +y; dq0 = 0 so no velocity term
+    fm = cfg.initial.get("min_normal_force", 0.1)
+    amax = cfg.initial.get("max_start_accel", 100.0)
+    sig = [xs, xf, p, T]
+    return (
+        BoundaryConstraint("start_normal_force",
+                           ca.Function("start_fn", sig, [fn]), fm, np.inf),
+        BoundaryConstraint("start_friction_cone",
+                           ca.Function("start_cone", sig, [ca.vertcat(mu * fn - ft,
+                                                                      mu * fn + ft)]),
+                           np.zeros(2), np.full(2, np.inf)),
+        BoundaryConstraint("start_accel", ca.Function("start_accel", sig, [ddq0]),
+                           np.full(n, -amax), np.full(n, amax)),
+        BoundaryConstraint("start_release_accel",
+                           ca.Function("start_release", sig, [a_up]),
+                           cfg.initial.get("release_accel", 5.0), np.inf),
+    )

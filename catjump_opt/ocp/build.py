@@ -361,7 +361,7 @@ def _interval_function(pb: ProblemSpec, i: int, ph: PhaseSpec, tr: Transcription
     for j in range(len(tr.uz_tau)):
         x, u, z = cols[j]
         for ci, c in enumerate(ph.path):
-            if c.where != "all":
+            if c.where not in ("all", "interior"):
                 continue
             g = pb.function(f"phases[{i}].path[{ci}].fn")(x, u, z, p)
             pieces.append(g)
@@ -528,15 +528,23 @@ def build(problem: ProblemSpec, transcription: Transcription,
         if path_rows:
             g_parts.append(ca.vec(P))
             lo_pt, hi_pt = [], []
+            interior = []
             for ci, c in enumerate(ph.path):
-                if c.where != "all":
+                if c.where not in ("all", "interior"):
                     continue
                 n = problem.function(f"phases[{i}].path[{ci}].fn").numel_out(0)
+                interior.append(np.full(n, c.where == "interior"))
                 lo_pt.append(_bvec(c.lb, n))
                 hi_pt.append(_bvec(c.ub, n))
             lo_pt_a, hi_pt_a = np.concatenate(lo_pt), np.concatenate(hi_pt)
-            lbg.append(np.tile(lo_pt_a, n_uo * N))
-            ubg.append(np.tile(hi_pt_a, n_uo * N))
+            lo_all, hi_all = np.tile(lo_pt_a, n_uo * N), np.tile(hi_pt_a, n_uo * N)
+            if abs(tr.uz_tau[-1] - 1.0) < 1e-12:  # the last owned point is the phase end
+                end = slice(len(lo_all) - len(lo_pt_a), len(lo_all))
+                mask = np.concatenate(interior)
+                lo_all[end] = np.where(mask, -np.inf, lo_all[end])
+                hi_all[end] = np.where(mask, np.inf, hi_all[end])
+            lbg.append(lo_all)
+            ubg.append(hi_all)
             for k in range(N):
                 for j in range(n_uo):
                     node = k * n_uo + j
@@ -548,7 +556,7 @@ def build(problem: ProblemSpec, transcription: Transcription,
         xf, uf, zf = X[:, -1], U[:, -1], Z[:, -1]
         last = lay.n_uzpts - 1
         for ci, c in enumerate(ph.path):
-            if c.where == "all" and not tr.shares_end_uz:
+            if c.where == "interior" or (c.where == "all" and not tr.shares_end_uz):
                 continue
             fn = problem.function(f"phases[{i}].path[{ci}].fn")
             add_rest_group(fn(xf, uf, zf, p), fn.numel_out(0), c.lb, c.ub, ph.name, last,

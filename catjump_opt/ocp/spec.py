@@ -30,7 +30,7 @@ from catjump_opt.errors import ConfigError
 FunctionLike = ca.Function | Callable[..., Any]
 Bounds = tuple[Sequence[float], Sequence[float]]
 
-_WHERE = ("all", "final")
+_WHERE = ("all", "final", "interior")
 
 
 @dataclass(frozen=True)
@@ -46,9 +46,11 @@ class PathConstraint:
     lb, ub : sequence of float or float
         Bounds of shape ``(n_g,)`` (a scalar is broadcast); ``±inf`` allowed.
         ``lb == ub`` makes an equality (e.g. the algebraic equations of a DAE).
-    where : {"all", "final"}
+    where : {"all", "final", "interior"}
         ``"all"``: enforced at every point of the phase that carries ``u`` and ``z``
-        (see the transcription); ``"final"``: only at the phase's final point.
+        (see the transcription); ``"final"``: only at the phase's final point;
+        ``"interior"``: at every such point except the phase's final point (e.g. a margin
+        that must give way to an end condition there).
     """
 
     name: str
