@@ -19,11 +19,40 @@ whole decision vector, expanded to SX when possible and differentiated directly.
 
 The result is three Functions with the signatures ``nlpsol``'s Ipopt plugin expects for its
 ``grad_f``, ``jac_g`` and ``hess_lag`` options.
+
+C code generation (``codegen``)
+-------------------------------
+The per-interval ``jac``/``hess``/``grad`` Functions of a phase can be generated as C,
+compiled to a shared library and loaded with ``casadi.external`` (3-4x faster than CasADi's
+SX virtual machine).  The libraries are cached on disk in :func:`cache_dir`
+(``$CATJUMP_CACHE_DIR``, else ``$XDG_CACHE_HOME/catjump_opt``, else ``~/.cache/catjump_opt``),
+one per phase, named by the SHA-256 of the generated C source, the compiler and its flags:
+phases with the same equations share one library, a changed equation is a new file.
+
+* ``"off"``: never.
+A small index (``index/<fingerprint>``: a SHA-256 of the serialized interval Function, its
+scales, the objective scale, CasADi's version, compiler, flags and this module's
+differentiation code, holding the source key) lets a lookup skip generating the source.
+
+* ``"off"``: never.
+* ``"auto"`` (default, or ``$CATJUMP_CODEGEN``): use a compiled library for the phases the
+  cache already holds (a warm cache); never compile, never write.  A lookup costs a few
+  milliseconds.
+* ``"on"``: generate and compile what is missing (``cc -O0``, 5-6 s per stance phase of the
+  robot, libraries compiled in parallel), record it, load.  Without a C compiler:
+  ``CatjumpError``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import hashlib
+import inspect
+import os
+import shutil
+import subprocess
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -32,6 +61,17 @@ from catjump_opt.errors import CatjumpError
 from catjump_opt.ocp.build import NLP, IntervalBlock
 
 _MAP_MODES = ("serial", "thread")
+#: Values of ``codegen`` (and of ``$CATJUMP_CODEGEN``).
+CODEGEN_MODES = ("off", "auto", "on")
+#: Environment variable overriding the cache directory.
+CACHE_ENV = "CATJUMP_CACHE_DIR"
+#: Environment variable giving the default ``codegen`` mode.
+CODEGEN_ENV = "CATJUMP_CODEGEN"
+#: Compiler flags; part of the cache key.  ``-O0``: -O1 evaluates only ~15 % faster and
+#: compiles 4x longer (62 s instead of 15 s for a stance phase).
+CC_FLAGS = ("-O0", "-fPIC", "-shared")
+#: Names of the generated per-interval functions inside every library.
+_CG_NAMES = {"jac": "cj_interval_jac", "hess": "cj_interval_hess", "grad": "cj_interval_grad"}
 
 
 @dataclass(frozen=True)
@@ -48,14 +88,17 @@ class Derivatives:
         ``(x, p, lam_f, lam_g) -> triu_hess_gamma_x_x``; upper triangle of
         ``d2(lam_f f + lam_g . g)/dx2``, sparse, shape (n_var, n_var).
     local : dict of str -> casadi.Function
-        The per-interval ``jac``/``hess``/``grad`` Functions by ``"<phase>.<kind>"`` (for code
-        generation).
+        The per-interval ``jac``/``hess``/``grad`` SX Functions by ``"<phase>.<kind>"``.
+    compiled : dict of str -> str
+        Phase name -> path of the compiled library used for it (phases evaluated by the SX
+        virtual machine are absent).
     """
 
     grad_f: ca.Function
     jac_g: ca.Function
     hess_lag: ca.Function
     local: dict
+    compiled: dict = field(default_factory=dict)
 
     def options(self, exact_hessian: bool = True) -> dict:
         """The ``nlpsol`` options that install these Functions."""
@@ -148,7 +191,166 @@ def _sum_matrix(n_out: int, targets: np.ndarray) -> ca.DM:
     return ca.DM(sp, 1.0)
 
 
-def structured_derivatives(nlp: NLP, parallel: str = "serial") -> Derivatives:
+# ---------------------------------------------------------------------------------------------
+# C code generation with an on-disk cache
+
+
+def cache_dir() -> Path:
+    """Directory of the compiled-derivative cache (not created here)."""
+    env = os.environ.get(CACHE_ENV)
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "catjump_opt"
+
+
+def compiler() -> str | None:
+    """The C compiler used for code generation (``$CC``, else ``cc``/``gcc``), or None."""
+    for name in (os.environ.get("CC"), "cc", "gcc"):
+        if name:
+            path = shutil.which(name)
+            if path:
+                return path
+    return None
+
+
+def default_codegen() -> str:
+    """``$CATJUMP_CODEGEN`` if set, else ``"auto"``."""
+    mode = os.environ.get(CODEGEN_ENV, "auto").strip().lower() or "auto"
+    if mode not in CODEGEN_MODES:
+        raise CatjumpError(f"{CODEGEN_ENV}: expected one of {CODEGEN_MODES}, got {mode!r}")
+    return mode
+
+
+def _renamed(f: ca.Function, name: str) -> ca.Function:
+    """``f`` (SX) under another name, so that equal phases generate equal sources."""
+    args = f.sx_in()
+    return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
+
+
+def _source(loc: _Local) -> str:
+    """C source of one phase's three per-interval Functions (names of :data:`_CG_NAMES`)."""
+    cg = ca.CodeGenerator("catjump_interval.c")
+    for kind in ("jac", "hess", "grad"):
+        cg.add(_renamed(getattr(loc, kind), _CG_NAMES[kind]))
+    return cg.dump()
+
+
+def _key(source: str, cc: str) -> str:
+    h = hashlib.sha256()
+    for part in (source, os.path.basename(cc), " ".join(CC_FLAGS), ca.__version__):
+        h.update(part.encode())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+def _compile_all(jobs: dict[str, str], cc: str, folder: Path) -> None:
+    """Compile ``{key: source}`` into ``folder/<key>.so`` (in parallel, atomic renames)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix="build-", dir=folder))
+    try:
+        running = []
+        for key, src in jobs.items():
+            c_file = tmp / f"{key}.c"
+            c_file.write_text(src)
+            so_tmp = tmp / f"{key}.so"
+            cmd = [cc, *CC_FLAGS, str(c_file), "-o", str(so_tmp), "-lm"]
+            running.append((key, so_tmp, subprocess.Popen(
+                cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)))
+            active = [r[2] for r in running if r[2].poll() is None]
+            if len(active) >= (os.cpu_count() or 1):
+                active[0].wait()
+        errors = []
+        for key, so_tmp, proc in running:
+            _, err = proc.communicate()
+            if proc.returncode != 0:
+                errors.append(err.strip()[-500:])
+                continue
+            os.replace(so_tmp, folder / f"{key}.so")
+        if errors:
+            raise CatjumpError(f"compiling the generated derivatives failed: {errors[0]}")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _fingerprint(blk: IntervalBlock, obj_scale: float, cc: str) -> str:
+    """Cheap key of what the generated source of ``blk`` depends on (the index of the cache).
+
+    The serialized interval Function, the scales and shapes, the objective scale, CasADi's
+    version, the compiler and flags, and the code of this module that differentiates and
+    generates: computing it costs milliseconds, generating the source about 0.2 s a phase.
+    """
+    h = hashlib.sha256()
+    try:
+        code = inspect.getsource(_local_derivatives) + inspect.getsource(_source)
+    except (OSError, TypeError):  # pragma: no cover - no source files: no index hits
+        code = str(os.getpid())
+    for part in (blk.function.serialize(), repr(blk.shapes), repr(obj_scale),
+                 np.asarray(blk.var_scale, dtype=float).tobytes().hex(), ca.__version__,
+                 os.path.basename(cc), " ".join(CC_FLAGS), code):
+        h.update(part.encode())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+def _compiled_locals(blocks, locs: dict[str, _Local], obj_scale: float,
+                     mode: str) -> dict[str, tuple[_Local, str]]:
+    """Phase -> (compiled local Functions, library path) for the phases that get them.
+
+    ``auto`` looks the phases up in the index (``index/<fingerprint>`` holds the source key)
+    and takes only the hits; ``on`` generates every phase's source, compiles the libraries
+    not in the cache and records the index entries.
+    """
+    if mode == "off" or not locs:
+        return {}
+    cc = compiler()
+    if cc is None:
+        if mode == "on":
+            raise CatjumpError("codegen='on' needs a C compiler (set $CC)")
+        return {}
+    folder = cache_dir()
+    index = folder / "index"
+    if mode == "auto" and not index.is_dir():
+        return {}
+    libs: dict[str, Path] = {}
+    missing: dict[str, str] = {}
+    prints = {blk.phase: _fingerprint(blk, obj_scale, cc) for blk in blocks}
+    for phase, fp in prints.items():
+        entry = index / fp
+        key = entry.read_text().strip() if entry.is_file() else ""
+        if key and (folder / f"{key}.so").is_file():
+            libs[phase] = folder / f"{key}.so"
+        elif mode == "on":
+            src = _source(locs[phase])
+            key = _key(src, cc)
+            libs[phase] = folder / f"{key}.so"
+            if not libs[phase].is_file():
+                missing[key] = src
+    if missing:
+        _compile_all(missing, cc, folder)
+    if mode == "on":
+        index.mkdir(parents=True, exist_ok=True)
+        for phase, lib in libs.items():
+            _write_atomic(index / prints[phase], lib.stem)
+    out = {}
+    for phase, lib in libs.items():
+        loc = locs[phase]
+        ext = {kind: ca.external(name, str(lib)) for kind, name in _CG_NAMES.items()}
+        out[phase] = (_Local(grad=ext["grad"], jac=ext["jac"], hess=ext["hess"],
+                             grad_sp=loc.grad_sp, jac_sp=loc.jac_sp, hess_sp=loc.hess_sp),
+                      str(lib))
+    return out
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=path.parent)
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+
+
+def structured_derivatives(nlp: NLP, parallel: str = "serial",
+                           codegen: str | None = None) -> Derivatives:
     """Build the structured ``grad_f``, ``jac_g`` and ``hess_lag`` of ``nlp``.
 
     Parameters
@@ -157,6 +359,9 @@ def structured_derivatives(nlp: NLP, parallel: str = "serial") -> Derivatives:
         A problem transcribed by :func:`catjump_opt.ocp.build.build`.
     parallel : {"serial", "thread"}
         Evaluation of the mapped local derivatives.
+    codegen : {"off", "auto", "on"}, optional
+        Compiled C per-interval derivatives (see the module docstring); default
+        :func:`default_codegen` (``$CATJUMP_CODEGEN``, else ``"auto"``: warm cache only).
 
     Returns
     -------
@@ -166,10 +371,14 @@ def structured_derivatives(nlp: NLP, parallel: str = "serial") -> Derivatives:
     ------
     CatjumpError
         If a phase's interval Function could not be built in SX (MX-only user functions):
-        use CasADi's own derivatives then.
+        use CasADi's own derivatives then.  With ``codegen="on"``, if there is no compiler
+        or the compilation failed.
     """
     if parallel not in _MAP_MODES:
         raise CatjumpError(f"parallel: expected one of {_MAP_MODES}, got {parallel!r}")
+    mode = default_codegen() if codegen is None else codegen
+    if mode not in CODEGEN_MODES:
+        raise CatjumpError(f"codegen: expected one of {CODEGEN_MODES}, got {mode!r}")
     if nlp.rest is None or any(not b.is_sx for b in nlp.blocks):
         raise CatjumpError("structured derivatives need SX per-interval functions")
     n_var, n_con = nlp.n_var, nlp.n_con
@@ -184,13 +393,17 @@ def structured_derivatives(nlp: NLP, parallel: str = "serial") -> Derivatives:
     j_tr = ([], [])  # jacobian: (row, col)
     h_tr = ([], [])  # hessian: (row, col), row <= col
     local_fns: dict[str, ca.Function] = {}
+    locs = {blk.phase: _local_derivatives(blk, obj_scale) for blk in nlp.blocks}
+    compiled = _compiled_locals(nlp.blocks, locs, obj_scale, mode)
     for blk in nlp.blocks:
-        loc = _local_derivatives(blk, obj_scale)
+        loc = locs[blk.phase]
         N = blk.var_index.shape[1]
         n_y = blk.var_index.shape[0]
         n_r = blk.row_index.shape[0]
         local_fns.update({f"{blk.phase}.grad": loc.grad, f"{blk.phase}.jac": loc.jac,
                           f"{blk.phase}.hess": loc.hess})
+        if blk.phase in compiled:
+            loc = compiled[blk.phase][0]
 
         def mapped(f: ca.Function, N: int = N) -> ca.Function:
             if parallel == "thread" and N > 1:
@@ -263,4 +476,5 @@ def structured_derivatives(nlp: NLP, parallel: str = "serial") -> Derivatives:
         hess_lag=ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [hess],
                              ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
         local=local_fns,
+        compiled={ph: lib for ph, (_, lib) in compiled.items()},
     )

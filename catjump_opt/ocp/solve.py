@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 
 from catjump_opt.errors import CatjumpError, ConfigError
-from catjump_opt.ocp.assembly import structured_derivatives
+from catjump_opt.ocp.assembly import CODEGEN_MODES, default_codegen, structured_derivatives
 from catjump_opt.ocp.build import NLP, PhaseLayout, PhaseValues, build
 from catjump_opt.ocp.guess import Guess, initial_point
 from catjump_opt.ocp.spec import ProblemSpec
@@ -27,8 +27,12 @@ from catjump_opt.trajectory import Segment, Trajectory
 
 Progress = Callable[[int, float, float, float, float], None]
 
+# mumps_mem_percent: Ipopt's default (1000) makes MUMPS allocate 11x its workspace estimate
+# at every factorization; the page faults of that cost ~1 s of system time in a 171-iteration
+# solve of the jump (2.5 factorizations per iteration).  With 20 the iterates are the same (the
+# memory only), and Ipopt doubles it and refactorizes if MUMPS ever runs short.
 _DEFAULT_IPOPT = {"linear_solver": "mumps", "print_level": 0, "sb": "yes",
-                  "hessian_approximation": "exact"}
+                  "hessian_approximation": "exact", "mumps_mem_percent": 20}
 _DERIVATIVES = ("structured", "casadi")
 _WARM_IPOPT = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9,
                "warm_start_bound_frac": 1e-9, "warm_start_slack_bound_push": 1e-9,
@@ -133,6 +137,8 @@ class SolveResult:
     evaluations : dict of str -> (int, float)
         Per CasADi function of the solver (``nlp_f``, ``nlp_g``, ``nlp_grad_f``,
         ``nlp_jac_g``, ``nlp_hess_l``): number of calls and total wall time in s.
+    compiled_phases : tuple of str
+        Phases whose per-interval derivatives ran as compiled C (``codegen``).
     """
 
     status: str
@@ -157,6 +163,7 @@ class SolveResult:
     phases: dict[str, PhaseSolution] = field(repr=False)
     p_names: dict[str, tuple[str, ...]] = field(repr=False)
     evaluations: dict[str, tuple[int, float]] = field(default_factory=dict, repr=False)
+    compiled_phases: tuple[str, ...] = ()
 
     def summary(self) -> dict[str, Any]:
         """Plain scalars, strings and dicts (JSON-ready) describing the outcome."""
@@ -191,7 +198,7 @@ class SolveResult:
 class _CacheEntry:
     problem: ProblemSpec
     nlp: NLP
-    derivatives: Any = None  # Derivatives, False (not available) or None (not built yet)
+    derivatives: dict = field(default_factory=dict)  # codegen mode -> Derivatives or False
     solvers: dict = field(default_factory=dict)
 
 
@@ -228,7 +235,9 @@ class SolverCache:
 def print_progress(stream: TextIO | None = None, every: int = 1) -> Progress:
     """A progress printer for CLIs: one line per ``every`` iterations.
 
-    Returns a callable ``(iteration, objective, inf_pr, inf_du, elapsed_s) -> None``.
+    Returns a callable ``(iteration, objective, inf_pr, inf_du, elapsed_s) -> None`` with an
+    attribute ``every``: :func:`solve` then calls it (and computes the infeasibilities) only
+    on every ``every``-th iteration.
     """
     out = stream or sys.stdout
 
@@ -240,6 +249,7 @@ def print_progress(stream: TextIO | None = None, every: int = 1) -> Progress:
             out.write(f"{it:5d} {obj:14.7e} {inf_pr:9.2e} {inf_du:9.2e} {elapsed:8.2f}\n")
             out.flush()
 
+    _print.every = every
     return _print
 
 
@@ -248,6 +258,8 @@ class _IterationCallback(ca.Callback):
 
     def __init__(self, nlp: NLP, progress: Progress, t0: float):
         ca.Callback.__init__(self)
+        every = getattr(progress, "every", 1)
+        self._every = every if isinstance(every, int) and every >= 1 else 1
         self._nx = nlp.n_var
         self._ng = nlp.n_con
         self._progress = progress
@@ -283,6 +295,9 @@ class _IterationCallback(ca.Callback):
         return ca.Sparsity(0, 0)
 
     def eval(self, arg: list) -> list:
+        if self._it % self._every:
+            self._it += 1
+            return [0]
         x = np.asarray(arg[0]).ravel()
         f = float(arg[1])
         g = np.asarray(arg[2]).ravel()
@@ -320,7 +335,8 @@ def _split_options(options: Mapping[str, Any] | None) -> tuple[dict, dict]:
 def solve(problem: ProblemSpec, transcription: Transcription | None = None,
           guess: Guess | None = None, options: Mapping[str, Any] | None = None,
           progress: Progress | None = None, parallel: str = "serial",
-          derivatives: str = "structured", cache: SolverCache | None = None) -> SolveResult:
+          derivatives: str = "structured", cache: SolverCache | None = None,
+          codegen: str | None = None) -> SolveResult:
     """Transcribe ``problem`` and solve it with Ipopt (MUMPS, exact Hessian by default).
 
     Parameters
@@ -336,7 +352,9 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     progress : callable, optional
         Called each iteration with ``(iteration, objective, inf_pr, inf_du, elapsed_s)``;
         ``inf_pr``/``inf_du`` are the max-norms of the unscaled constraint violation and of
-        the Lagrangian gradient of the NLP.  See :func:`print_progress`.
+        the Lagrangian gradient of the NLP.  A callable with an integer attribute ``every``
+        is called on every ``every``-th iteration only (the Lagrangian gradient costs about
+        5 ms on the jump).  See :func:`print_progress`.
     parallel : {"serial", "thread"}
         Evaluation of the mapped per-interval Functions.
     derivatives : {"structured", "casadi"}
@@ -347,6 +365,10 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     cache : SolverCache, optional
         Reuse the NLP, derivatives and Ipopt instance of an earlier solve of the *same*
         ``problem`` object with the same transcription, options and mode (no rebuild).
+    codegen : {"off", "auto", "on"}, optional
+        Compiled C per-interval derivatives (structured mode only), see
+        :mod:`catjump_opt.ocp.assembly`.  Default ``$CATJUMP_CODEGEN``, else ``"auto"``: use
+        the libraries already in the cache, never compile.
 
     Returns
     -------
@@ -354,6 +376,12 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     """
     if derivatives not in _DERIVATIVES:
         raise ConfigError("derivatives", f"expected one of {_DERIVATIVES}, got {derivatives!r}")
+    try:
+        cg_mode = default_codegen() if codegen is None else codegen
+    except CatjumpError as exc:
+        raise ConfigError("codegen", str(exc)) from exc
+    if cg_mode not in CODEGEN_MODES:
+        raise ConfigError("codegen", f"expected one of {CODEGEN_MODES}, got {cg_mode!r}")
     tr = transcription if transcription is not None else HermiteSimpson()
     if cache is not None and not isinstance(cache, SolverCache):
         raise ConfigError("cache", f"expected a SolverCache, got {type(cache).__name__}")
@@ -375,18 +403,24 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     opts.update(casadi_user)
     opts["ipopt"] = ipopt_opts
     t_start = time.perf_counter()
-    solver_key = (derivatives, repr(sorted(ipopt_opts.items())),
+    solver_key = (derivatives, cg_mode, repr(sorted(ipopt_opts.items())),
                   repr(sorted(casadi_user.items())))
+    compiled: tuple[str, ...] = ()
     if derivatives == "structured" and "grad_f" not in opts and "jac_g" not in opts \
             and "hess_lag" not in opts:
-        if entry.derivatives is None:
+        if cg_mode not in entry.derivatives:
             try:
-                entry.derivatives = structured_derivatives(nlp, parallel=parallel)
-            except CatjumpError:
-                entry.derivatives = False
-        if entry.derivatives:
+                entry.derivatives[cg_mode] = structured_derivatives(nlp, parallel=parallel,
+                                                                    codegen=cg_mode)
+            except CatjumpError as exc:
+                if cg_mode == "on" and "SX per-interval" not in str(exc):
+                    raise ConfigError("codegen", str(exc)) from exc
+                entry.derivatives[cg_mode] = False
+        der = entry.derivatives[cg_mode]
+        if der:
             exact = ipopt_opts.get("hessian_approximation", "exact") == "exact"
-            opts.update(entry.derivatives.options(exact_hessian=exact))
+            opts.update(der.options(exact_hessian=exact))
+            compiled = tuple(der.compiled)
     cb = None
     if progress is not None:
         cb = _IterationCallback(nlp, progress, t_start)
@@ -432,7 +466,7 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     res = _package(nlp, x_opt, lam_x, lam_g, status, success,
                    int(stats.get("iter_count", 0)), solve_time, eval_time, cb_time,
                    build_time + setup_time)
-    return dataclasses.replace(res, evaluations=evals)
+    return dataclasses.replace(res, evaluations=evals, compiled_phases=compiled)
 
 
 def _package(nlp: NLP, x_opt: np.ndarray, lam_x: np.ndarray, lam_g: np.ndarray, status: str,
