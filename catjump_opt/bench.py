@@ -13,8 +13,12 @@ renders it as text and :meth:`BenchReport.to_dict` as JSON-ready data.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import os
+import re
 import resource
+import tempfile
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -67,6 +71,18 @@ class SolveFigures:
     cpu_time_s : float
         Process CPU time of model + build + solve [s] (all threads; less sensitive than wall
         times to other load on the machine).
+    ipopt_cpu_s : float
+        CPU time of the whole Ipopt run by Ipopt's own timing statistics [s] (NaN if absent).
+    linear_solver_cpu_s : float
+        CPU time (user + system) Ipopt spent computing search directions: MUMPS
+        factorizations and back-solves [s].
+    factorizations : int
+        KKT factorizations (Ipopt's trial factorizations, inertia corrections included;
+        -1 if not measured).
+    backsolve_cpu_s : float
+        Part of ``linear_solver_cpu_s`` in back-solves [s].
+    compiled_phases : int
+        Phases whose per-interval derivatives ran as compiled C.
     """
 
     label: str
@@ -86,6 +102,11 @@ class SolveFigures:
     max_violation: float = float("nan")
     peak_rss_mb: float = float("nan")
     cpu_time_s: float = float("nan")
+    ipopt_cpu_s: float = float("nan")
+    linear_solver_cpu_s: float = float("nan")
+    factorizations: int = -1
+    backsolve_cpu_s: float = float("nan")
+    compiled_phases: int = 0
 
     @property
     def total_time_s(self) -> float:
@@ -97,12 +118,26 @@ class SolveFigures:
         """Solve time per Ipopt iteration [ms]."""
         return 1e3 * self.solve_time_s / max(self.iterations, 1)
 
+    @property
+    def factorizations_per_iteration(self) -> float:
+        return self.factorizations / max(self.iterations, 1) if self.factorizations >= 0 \
+            else float("nan")
+
+    @property
+    def ms_per_factorization(self) -> float:
+        """CPU per KKT factorization (search-direction time less back-solves) [ms]."""
+        if self.factorizations <= 0:
+            return float("nan")
+        return 1e3 * (self.linear_solver_cpu_s - self.backsolve_cpu_s) / self.factorizations
+
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["evaluations"] = {k: {"calls": int(c), "total_s": float(t)}
                             for k, (c, t) in self.evaluations.items()}
         d["total_time_s"] = self.total_time_s
         d["per_iteration_ms"] = self.per_iteration_ms
+        d["factorizations_per_iteration"] = self.factorizations_per_iteration
+        d["ms_per_factorization"] = self.ms_per_factorization
         return d
 
 
@@ -128,6 +163,10 @@ class BenchReport:
     cached_build_s : float
         NLP + solver setup of a second solve of the same problem through an
         :class:`~catjump_opt.ocp.solve.SolverCache` [s].
+    codegen : str
+        Code-generation mode of the solves (``off``, ``auto``, ``on``).
+    codegen_compare : tuple of SolveFigures
+        Cold solves with ``codegen="off"`` and ``"on"`` side by side (labels ``SX``, ``C``).
     """
 
     config: str
@@ -137,6 +176,8 @@ class BenchReport:
     scaling: tuple[SolveFigures, ...] = ()
     baseline: SolveFigures | None = None
     cached_build_s: float = float("nan")
+    codegen: str = "auto"
+    codegen_compare: tuple[SolveFigures, ...] = ()
 
     @property
     def baseline_ratio(self) -> float | None:
@@ -161,6 +202,8 @@ class BenchReport:
             "baseline_ratio": self.baseline_ratio,
             "baseline_cpu_ratio": self.baseline_cpu_ratio,
             "cached_build_s": self.cached_build_s,
+            "codegen": self.codegen,
+            "codegen_compare": [s.to_dict() for s in self.codegen_compare],
         }
 
 
@@ -184,6 +227,77 @@ def with_roof(cfg: ProblemConfig, shift: float) -> ProblemConfig:
                                                             roof_y=cfg.env.roof_y + shift))
 
 
+_TIMING = r"^\s*{}\.*:\s*([\d.]+) \(sys:\s*([\d.]+) wall:\s*([\d.]+)\)"
+
+
+def ipopt_profile(log: str) -> dict[str, float]:
+    """CPU times and the factorization count from an Ipopt output file.
+
+    ``log`` is the text of an Ipopt ``output_file`` written with ``file_print_level`` >= 6
+    (the ``Number of trial factorizations performed`` lines) and
+    ``print_timing_statistics=yes``.  Returns ``ipopt_cpu_s``, ``linear_solver_cpu_s``
+    (``ComputeSearchDirection``, user + system), ``backsolve_cpu_s`` and ``factorizations``.
+    """
+    def cpu(name: str) -> float:
+        m = re.search(_TIMING.format(name), log, re.M)
+        return float(m.group(1)) + float(m.group(2)) if m else float("nan")
+
+    counts = re.findall(r"Number of trial factorizations performed: (\d+)", log)
+    return {"ipopt_cpu_s": cpu("OverallAlgorithm"),
+            "linear_solver_cpu_s": cpu("ComputeSearchDirection"),
+            "backsolve_cpu_s": cpu("LinearSystemBackSolve"),
+            "factorizations": sum(int(c) for c in counts) if counts else -1}
+
+
+@contextlib.contextmanager
+def _profiled(opts: Mapping[str, Any]):
+    """Ipopt options writing the timing statistics and factorization counts to a temporary
+    file; yields ``(options, read)`` where ``read()`` parses the file (:func:`ipopt_profile`).
+    The extra output does not change the iterates."""
+    with tempfile.TemporaryDirectory(prefix="catjump-bench-") as tmp:
+        path = os.path.join(tmp, "ipopt.log")
+        o = dict(opts)
+        o.update({"print_timing_statistics": "yes", "output_file": path,
+                  "file_print_level": 6})
+
+        def read() -> dict[str, float]:
+            if not os.path.exists(path):
+                return {}
+            with open(path, errors="replace") as fh:
+                return ipopt_profile(fh.read())
+
+        yield o, read
+
+
+@contextlib.contextmanager
+def _codegen_env(mode: str | None):
+    """Set ``$CATJUMP_CODEGEN`` for the solves inside (``solve_jump`` reads it)."""
+    from catjump_opt.ocp.assembly import CODEGEN_ENV
+
+    old = os.environ.get(CODEGEN_ENV)
+    if mode is not None:
+        os.environ[CODEGEN_ENV] = mode
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(CODEGEN_ENV, None)
+        else:
+            os.environ[CODEGEN_ENV] = old
+
+
+def _profiled_solve(label: str, cfg: ProblemConfig, opts: Mapping[str, Any], n_int: int,
+                    warm_start=None) -> tuple[SolveFigures, Any]:
+    from catjump_opt.jump.solve import solve_jump
+
+    with _profiled(opts) as (o, read):
+        c0 = time.process_time()
+        sol = solve_jump(cfg, warm_start=warm_start, ipopt=o)
+        cpu = time.process_time() - c0
+        prof = read()
+    return dataclasses.replace(_figures(label, sol, n_int, cpu), **prof), sol
+
+
 def _figures(label: str, sol, n_intervals: int, cpu: float) -> SolveFigures:
     r = sol.result
     evals = {k[len("nlp_"):]: v for k, v in r.evaluations.items() if k.startswith("nlp_")}
@@ -195,14 +309,15 @@ def _figures(label: str, sol, n_intervals: int, cpu: float) -> SolveFigures:
         solve_time_s=float(r.solve_time_s), eval_time_s=float(r.eval_time_s),
         ipopt_time_s=float(r.ipopt_time_s), evaluations=evals,
         max_violation=float(r.max_violation.value), peak_rss_mb=_peak_rss_mb(),
-        cpu_time_s=cpu,
+        cpu_time_s=cpu, compiled_phases=len(getattr(r, "compiled_phases", ())),
     )
 
 
 def run_bench(config: str | Path, *, quick: bool = False, warm: bool = False,
               scaling: bool = False, baseline: bool = False,
               factors: Sequence[int] = (1, 2, 4), refine: bool = True,
-              ipopt: Mapping[str, Any] | None = None, log=None) -> BenchReport:
+              ipopt: Mapping[str, Any] | None = None, log=None, codegen: str | None = None,
+              compare_codegen: bool = False) -> BenchReport:
     """Run the benchmark on the jump of ``config``.
 
     Parameters
@@ -222,14 +337,22 @@ def run_bench(config: str | Path, *, quick: bool = False, warm: bool = False,
         Extra Ipopt options for every solve (e.g. ``{"max_iter": 50}``).
     log : callable, optional
         Called with a progress message before each solve.
+    codegen : {"off", "auto", "on"}, optional
+        Compiled C derivatives for every solve (:mod:`catjump_opt.ocp.assembly`); default
+        ``$CATJUMP_CODEGEN``, else ``"auto"`` (the libraries already cached).
+    compare_codegen : bool
+        Also solve the cold start with ``codegen="off"`` and ``"on"`` side by side (``on``
+        compiles what the cache lacks first, untimed).
 
     Returns
     -------
     BenchReport
     """
-    from catjump_opt.jump.solve import solve_jump
+    from catjump_opt.ocp.assembly import CODEGEN_MODES, default_codegen
     from catjump_opt.ocp.guess import from_result
 
+    if codegen is not None and codegen not in CODEGEN_MODES:
+        raise ConfigError("codegen", f"expected one of {CODEGEN_MODES}, got {codegen!r}")
     say = log or (lambda msg: None)
     cfg = load_config(config)
     if quick:
@@ -239,42 +362,60 @@ def run_bench(config: str | Path, *, quick: bool = False, warm: bool = False,
     opts = dict(ipopt or {})
     n_int = sum(pc.intervals for pc in cfg.phases)
 
-    say("cold start")
-    c0 = time.process_time()
-    sol = solve_jump(cfg, ipopt=opts)
-    cold = _figures("cold", sol, n_int, time.process_time() - c0)
-    say("second build of the same problem (SolverCache)")
-    cached = _cached_build(cfg, sol, opts)
-    warm_fig = None
-    if warm:
-        say(f"warm re-solve, roof +{WARM_ROOF_SHIFT} m")
-        c0 = time.process_time()
-        sol_w = solve_jump(with_roof(cfg, WARM_ROOF_SHIFT), warm_start=from_result(sol.result),
-                           ipopt=opts)
-        warm_fig = _figures("warm", sol_w, n_int, time.process_time() - c0)
-    table = []
-    if scaling:
-        for k in factors:
-            if k == 1:
-                table.append(dataclasses.replace(cold, label="1x"))
-                continue
-            say(f"scaling {k}x")
-            cfg_k = with_intervals(cfg, factor=k)
-            n_k = sum(pc.intervals for pc in cfg_k.phases)
-            c0 = time.process_time()
-            sol_k = solve_jump(cfg_k, ipopt=opts)
-            table.append(_figures(f"{k}x", sol_k, n_k, time.process_time() - c0))
-            if refine:
-                say(f"scaling {k}x from the 1x solution")
-                c0 = time.process_time()
-                sol_k = solve_jump(cfg_k, warm_start=from_result(sol.result), ipopt=opts)
-                table.append(_figures(f"{k}x<1x", sol_k, n_k, time.process_time() - c0))
+    with _codegen_env(codegen):
+        mode = default_codegen()
+        say(f"cold start (codegen {mode})")
+        cold, sol = _profiled_solve("cold", cfg, opts, n_int)
+        say("second build of the same problem (SolverCache)")
+        cached = _cached_build(cfg, sol, opts)
+        warm_fig = None
+        if warm:
+            say(f"warm re-solve, roof +{WARM_ROOF_SHIFT} m")
+            warm_fig, _ = _profiled_solve("warm", with_roof(cfg, WARM_ROOF_SHIFT), opts, n_int,
+                                          warm_start=from_result(sol.result))
+        table = []
+        if scaling:
+            for k in factors:
+                if k == 1:
+                    table.append(dataclasses.replace(cold, label="1x"))
+                    continue
+                say(f"scaling {k}x")
+                cfg_k = with_intervals(cfg, factor=k)
+                n_k = sum(pc.intervals for pc in cfg_k.phases)
+                table.append(_profiled_solve(f"{k}x", cfg_k, opts, n_k)[0])
+                if refine:
+                    say(f"scaling {k}x from the 1x solution")
+                    table.append(_profiled_solve(f"{k}x<1x", cfg_k, opts, n_k,
+                                                 warm_start=from_result(sol.result))[0])
+    compare = ()
+    if compare_codegen:
+        compare = _compare_codegen(cfg, opts, n_int, say)
     base = None
     if baseline:
         say("baseline (Opti, MX, trapezoidal)")
         base = baseline_solve(cfg, opts)
     return BenchReport(config=str(config), quick=quick, cold=cold, warm=warm_fig,
-                       scaling=tuple(table), baseline=base, cached_build_s=cached)
+                       scaling=tuple(table), baseline=base, cached_build_s=cached,
+                       codegen=mode, codegen_compare=compare)
+
+
+def _compare_codegen(cfg: ProblemConfig, opts: Mapping[str, Any], n_int: int,
+                     say) -> tuple[SolveFigures, ...]:
+    """Cold solves with the SX and the compiled per-interval derivatives, same options."""
+    from catjump_opt.jump.problem import build_jump_problem
+    from catjump_opt.jump.solve import transcription_of
+    from catjump_opt.ocp.assembly import structured_derivatives
+    from catjump_opt.ocp.build import build
+
+    say("codegen: compiling what the cache lacks (untimed)")
+    structured_derivatives(build(build_jump_problem(cfg).spec, transcription_of(cfg)),
+                           codegen="on")
+    out = []
+    for mode, label in (("off", "SX"), ("auto", "C")):
+        with _codegen_env(mode):
+            say(f"codegen comparison: cold start, {label}")
+            out.append(_profiled_solve(label, cfg, opts, n_int)[0])
+    return tuple(out)
 
 
 def _cached_build(cfg: ProblemConfig, sol, opts: Mapping[str, Any]) -> float:
@@ -483,6 +624,21 @@ def _row(label: str, value: str) -> str:
     return f"  {label:<34} {value}"
 
 
+def _ipopt_rows(s: SolveFigures) -> list[str]:
+    """Ipopt's own CPU split: linear solver (factorizations, back-solves)."""
+    it = max(s.iterations, 1)
+    lin_share = 100.0 * s.linear_solver_cpu_s / s.ipopt_cpu_s if s.ipopt_cpu_s > 0 \
+        else float("nan")
+    return [
+        _row("Ipopt CPU per iteration [ms]", f"{1e3 * s.ipopt_cpu_s / it:.2f}"),
+        _row("  linear solver CPU per iteration [ms]",
+             f"{1e3 * s.linear_solver_cpu_s / it:.2f} ({lin_share:.0f} % of Ipopt CPU)"),
+        _row("  factorizations per iteration", f"{s.factorizations_per_iteration:.2f}"),
+        _row("  CPU per factorization [ms]", f"{s.ms_per_factorization:.2f}"),
+        _row("  back-solves per iteration [ms]", f"{1e3 * s.backsolve_cpu_s / it:.2f}"),
+    ]
+
+
 def format_report(rep: BenchReport) -> str:
     """The benchmark as a plain-text table (one ``label  value`` line per figure)."""
     c = rep.cold
@@ -506,6 +662,9 @@ def format_report(rep: BenchReport) -> str:
         calls, tot = c.evaluations.get(name, (0, 0.0))
         per = 1e3 * tot / calls if calls else 0.0
         out.append(_row(f"  eval {name} [ms/call x calls]", f"{per:.3f} x {calls}"))
+    out += _ipopt_rows(c)
+    out.append(_row("compiled derivatives (codegen)",
+                    f"{c.compiled_phases} phases ({rep.codegen})"))
     out.append(_row("max constraint violation", f"{c.max_violation:.2e}"))
     out.append(_row("CPU time, model+build+solve [s]", f"{c.cpu_time_s:.3f}"))
     out.append(_row("peak memory [MB]", f"{c.peak_rss_mb:.0f}"))
@@ -517,6 +676,8 @@ def format_report(rep: BenchReport) -> str:
         out.append(_row("Ipopt iterations", f"{w.iterations}"))
         out.append(_row("solve wall time [s]", f"{w.solve_time_s:.3f}"))
         out.append(_row("build: NLP + solver setup [s]", f"{w.build_time_s:.3f}"))
+        out.append(_row("time per iteration [ms]", f"{w.per_iteration_ms:.2f}"))
+        out += _ipopt_rows(w)
         out.append(_row("CPU time, model+build+solve [s]", f"{w.cpu_time_s:.3f}"))
         out.append(_row("max constraint violation", f"{w.max_violation:.2e}"))
     if rep.scaling:
@@ -529,6 +690,21 @@ def format_report(rep: BenchReport) -> str:
                        f"{s.solve_time_s:>10.3f}{s.per_iteration_ms:>9.2f}"
                        f"{s.solve_time_s / max(t1, 1e-12):>9.2f}{s.objective:>12.6g}  "
                        f"{s.status}")
+    if rep.codegen_compare:
+        out += ["", "codegen: cold start with SX (virtual machine) and compiled C derivatives",
+                f"  {'deriv':<6}{'iter':>6}{'solve[s]':>10}{'ms/iter':>9}{'eval[s]':>9}"
+                f"{'eval %':>8}{'hess_l ms':>10}{'jac_g ms':>9}{'lin/it ms':>10}{'objective':>12}"]
+        for s in rep.codegen_compare:
+            per = {}
+            for name in ("hess_l", "jac_g"):
+                calls, tot = s.evaluations.get(name, (0, 0.0))
+                per[name] = 1e3 * tot / calls if calls else float("nan")
+            lin = 1e3 * s.linear_solver_cpu_s / max(s.iterations, 1)
+            out.append(f"  {s.label:<6}{s.iterations:>6}{s.solve_time_s:>10.3f}"
+                       f"{s.per_iteration_ms:>9.2f}{s.eval_time_s:>9.3f}"
+                       f"{100 * s.eval_time_s / max(s.solve_time_s, 1e-12):>8.0f}"
+                       f"{per['hess_l']:>10.2f}{per['jac_g']:>9.2f}{lin:>10.2f}"
+                       f"{s.objective:>12.6g}")
     if rep.baseline is not None:
         b = rep.baseline
         out += ["", "baseline (Opti, MX, trapezoidal, CasADi derivatives, unscaled)"]

@@ -8,6 +8,7 @@ trapezoidal size).
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -18,6 +19,13 @@ from catjump_opt.config import load_config
 from catjump_opt.errors import ConfigError
 
 CONFIG = Path(__file__).resolve().parents[1] / "problems" / "wall_roof_jump.toml"
+
+
+@pytest.fixture(autouse=True)
+def _private_codegen_cache(tmp_path, monkeypatch):
+    """Compiled derivatives go to (and come from) a temporary cache only."""
+    monkeypatch.setenv("CATJUMP_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.delenv("CATJUMP_CODEGEN", raising=False)
 
 
 def test_interval_and_roof_variants():
@@ -41,6 +49,9 @@ def test_bench_command_prints_every_field(tmp_path, capsys):
                   "Ipopt iterations", "solve wall time [s]",
                   "time per iteration [ms]", "function evaluation [s]", "Ipopt internals [s]",
                   "eval f ", "eval g ", "eval grad_f", "eval jac_g", "eval hess_l",
+                  "Ipopt CPU per iteration [ms]", "linear solver CPU per iteration [ms]",
+                  "factorizations per iteration", "CPU per factorization [ms]",
+                  "back-solves per iteration [ms]", "compiled derivatives (codegen)",
                   "max constraint violation", "peak memory [MB]",
                   "warm re-solve (roof +0.02 m)", "mesh refinement", "baseline (Opti",
                   "baseline / cold total time", "baseline / cold CPU time"):
@@ -59,6 +70,12 @@ def test_bench_command_prints_every_field(tmp_path, capsys):
     assert cold["n_var"] == n_var
     assert cold["n_intervals"] == sum(n_int)
     assert cold["iterations"] == 3
+    # Ipopt's own profile: at least one KKT factorization per iteration
+    assert cold["factorizations"] >= 3
+    assert 0 < cold["linear_solver_cpu_s"] <= cold["ipopt_cpu_s"]
+    assert 0 <= cold["backsolve_cpu_s"] <= cold["linear_solver_cpu_s"]
+    assert data["codegen"] == "auto" and cold["compiled_phases"] == 0  # empty private cache
+    assert data["warm"]["factorizations"] >= 1
     assert set(cold["evaluations"]) >= {"f", "g", "grad_f", "jac_g", "hess_l"}
     assert all(cold["evaluations"][k]["calls"] >= 1 for k in ("f", "g", "jac_g", "hess_l"))
     assert data["warm"]["n_var"] == n_var
@@ -69,6 +86,43 @@ def test_bench_command_prints_every_field(tmp_path, capsys):
     assert data["baseline"]["n_var"] == n_var
     assert data["baseline_ratio"] > 0 and data["baseline_cpu_ratio"] > 0
     assert 0 <= data["cached_build_s"] < cold["build_time_s"]
+
+
+def test_ipopt_profile_parses_timing_and_factorizations():
+    from catjump_opt.bench import ipopt_profile
+
+    log = ("Number of trial factorizations performed: 1\n"
+           "Number of trial factorizations performed: 3\n"
+           "OverallAlgorithm....................:      2.500 (sys:      0.100 wall:      2.700)\n"
+           " ComputeSearchDirection.............:      1.200 (sys:      0.050 wall:      1.300)\n"
+           " LinearSystemBackSolve..............:      0.200 (sys:      0.000 wall:      0.210)\n")
+    p = ipopt_profile(log)
+    assert p["factorizations"] == 4
+    assert p["ipopt_cpu_s"] == pytest.approx(2.6)
+    assert p["linear_solver_cpu_s"] == pytest.approx(1.25)
+    assert p["backsolve_cpu_s"] == pytest.approx(0.2)
+    empty = ipopt_profile("")
+    assert empty["factorizations"] == -1 and empty["ipopt_cpu_s"] != empty["ipopt_cpu_s"]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
+                    reason="no C compiler")
+def test_bench_codegen_comparison(tmp_path, capsys):
+    """``--compare-codegen`` compiles the quick mesh's phases into the private cache and
+    solves with SX and with C derivatives: the same iterates (3 iterations here)."""
+    out = tmp_path / "bench.json"
+    main(["bench", str(CONFIG), "--quick", "--compare-codegen", "--max-iter", "3",
+          "--json", str(out)])
+    text = capsys.readouterr().out
+    assert "codegen: cold start with SX" in text
+    data = json.loads(out.read_text())
+    sx, c = data["codegen_compare"]
+    assert (sx["label"], c["label"]) == ("SX", "C")
+    assert sx["compiled_phases"] == 0 and c["compiled_phases"] == 5
+    assert c["objective"] == pytest.approx(sx["objective"], rel=1e-9)
+    assert c["iterations"] == sx["iterations"] == 3
+    assert list((tmp_path / "cache").glob("*.so"))  # written to the private cache only
 
 
 def test_bench_rejects_bad_factors(capsys):
@@ -82,3 +136,5 @@ def test_run_bench_rejects_bad_factor_values():
 
     with pytest.raises(ConfigError, match="factors"):
         run_bench(CONFIG, quick=True, factors=(0,))
+    with pytest.raises(ConfigError, match="codegen"):
+        run_bench(CONFIG, quick=True, codegen="sometimes")

@@ -1,4 +1,5 @@
-"""``catjump bench [CONFIG] [--quick] [--warm] [--scaling] [--baseline] [--json FILE]``.
+"""``catjump bench [CONFIG] [--quick] [--warm] [--scaling] [--baseline] [--codegen MODE]
+[--compare-codegen] [--json FILE]``.
 
 Speed benchmark of the jump trajectory optimisation (default ``problems/wall_roof_jump.toml``):
 NLP size, build time, Ipopt iterations, cold-start wall time split into function evaluations
@@ -43,7 +44,8 @@ def _run(args: argparse.Namespace) -> int:
         ipopt["max_iter"] = args.max_iter
     rep = run_bench(args.config or _default_config(), quick=args.quick, warm=args.warm,
                     scaling=args.scaling, baseline=args.baseline, factors=args.factors,
-                    refine=not args.no_refine, ipopt=ipopt,
+                    refine=not args.no_refine, ipopt=ipopt, codegen=args.codegen,
+                    compare_codegen=args.compare_codegen,
                     log=lambda m: print(f"[bench] {m}", file=sys.stderr, flush=True))
     sys.stdout.write(format_report(rep))
     if args.json:
@@ -71,5 +73,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--baseline", action="store_true",
                    help="also solve the straightforward variant (Opti, MX, trapezoidal)")
     p.add_argument("--max-iter", type=int, default=None, help="Ipopt max_iter for every solve")
+    p.add_argument("--codegen", choices=("off", "auto", "on"), default=None,
+                   help="compiled C per-interval derivatives for every solve (default "
+                        "$CATJUMP_CODEGEN, else auto: use the libraries already cached; on: "
+                        "compile what is missing, ~15 s once)")
+    p.add_argument("--compare-codegen", action="store_true",
+                   help="also solve the cold start with SX and with compiled derivatives "
+                        "side by side (compiles what the cache lacks first)")
     p.add_argument("--json", default=None, metavar="FILE", help="write the figures as JSON")
     p.set_defaults(func=_run)
