@@ -6,6 +6,15 @@
 * ``ControlSchedule.continuous(dt)``: ``u`` is re-evaluated at the start of every internal
   integration step of fixed length ``dt`` and right after every event; this is a ZOH at the
   (small) step ``dt``, an O(dt) approximation of a continuous-time feedback ``u(t, x(t))``.
+
+Controllers the engine can batch (``RunOptions.batch``, both schedules):
+
+* :class:`CompiledController`: one CasADi Function ``(t, x) -> u`` for the whole run;
+* :class:`SwitchedController`: a Python controller that picks, at its first call after a
+  change of mode, a compiled law ``(s, x) -> u`` on a shifted clock ``s = t - t_origin``
+  (e.g. a phase law whose clock restarts at the event that started the phase).  Between two
+  events the engine integrates whole batches with that law and reports the calls it made
+  (:meth:`SwitchedController.record_batch`), so the Python side keeps its logs.
 """
 
 from __future__ import annotations
@@ -90,6 +99,31 @@ class CompiledController:
 
     def __call__(self, t: float, x: np.ndarray, mode: str) -> np.ndarray:
         return self._fast(t, x)[0]
+
+
+class SwitchedController:
+    """Base class: a Python controller whose law between two events is a compiled Function.
+
+    The engine calls it like any controller, ``(t, x, mode) -> u``; the first evaluation after
+    an event (and at the start) is always such a Python call, in which the controller chooses
+    its law for the new mode.  Before integrating a batch the engine asks
+    :meth:`compiled_law` for the law of the last call, ``(law, t_origin)``: ``law`` is a
+    :class:`CompiledController` of ``(s, x) -> u`` with ``s = t - t_origin``; it must give the
+    same ``u`` as a Python call would at every later instant of the same mode segment (a law
+    may switch on ``s`` internally, e.g. with ``if_else``).  ``None`` disables batching for
+    now (e.g. with sensor noise drawn in Python).  After a batch the engine reports the
+    instants and states at which the law was evaluated (:meth:`record_batch`), in order.
+    """
+
+    def __call__(self, t: float, x: np.ndarray, mode: str) -> np.ndarray:  # pragma: no cover
+        raise NotImplementedError
+
+    def compiled_law(self) -> tuple[CompiledController, float] | None:
+        """The law of the last call and its clock origin [s], or ``None`` (no batching)."""
+        return None
+
+    def record_batch(self, t: np.ndarray, x: np.ndarray) -> None:
+        """The law was evaluated at times ``t`` (k,) [s] on states ``x`` (k, nx), in order."""
 
 
 def zero_controller(nu: int) -> Controller:

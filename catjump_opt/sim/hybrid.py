@@ -35,6 +35,7 @@ from catjump_opt.sim.control import (
     CompiledController,
     Controller,
     ControlSchedule,
+    SwitchedController,
     zero_controller,
 )
 from catjump_opt.sim.disturbance import NoDisturbance
@@ -215,9 +216,11 @@ class Simulator:
         period = schedule.period
         on_grid = breaks.size == 0 or bool(np.all(np.abs(
             (breaks - t0) / period - np.round((breaks - t0) / period)) < 1e-9))
-        use_batch = (opts.batch > 1 and isinstance(controller, CompiledController)
-                     and schedule.kind == "zoh" and max_step >= period * (1 - 1e-12)
-                     and not stop_when and on_grid)
+        use_batch = (opts.batch > 1
+                     and isinstance(controller, (CompiledController, SwitchedController))
+                     and not stop_when
+                     and (schedule.kind == "continuous"
+                          or (max_step >= period * (1 - 1e-12) and on_grid)))
 
         ts: list[float] = []
         xs: list[np.ndarray] = []
@@ -258,17 +261,44 @@ class Simulator:
         span_eps = 1e-12 * max(1.0, abs(tf))
         no_batch_at = math.nan  # start of a period the batch found an event in
         while t < tf - span_eps:
+            law = None
             if (use_batch and armed is not None and g_prev is not None and t != no_batch_at
-                    and not rt.python_guards and not rt.python_project
-                    and t >= t0 + k_tick * period - span_eps
-                    and math.floor((tf - t) / period + 1e-9) >= 2):
-                K = min(opts.batch, math.floor((tf - t) / period + 1e-9))
-                D = (np.array([disturbance(t + k * period) for k in range(K)]).T
+                    and not rt.python_guards and not rt.python_project):
+                law = _batch_law(controller)
+            n_avail = 0
+            if law is not None and schedule.kind == "zoh":
+                if t >= t0 + k_tick * period - span_eps:
+                    n_avail = math.floor((tf - t) / period + 1e-9)
+                    h_b = period
+            elif law is not None and not fresh:  # continuous: steps of max_step from t
+                # the step ends exactly as the single-step path would put them (t += h)
+                limit = tf
+                if breaks.size:
+                    j = np.searchsorted(breaks, t + span_eps, side="right")
+                    if j < breaks.size:
+                        limit = min(limit, float(breaks[j]))
+                h_b = max_step
+                times = [t]
+                while len(times) <= opts.batch:
+                    tn = times[-1] + h_b
+                    if tn > limit:
+                        break
+                    times.append(tn)
+                n_avail = len(times) - 1
+            if n_avail >= 2:
+                K = _batch_size(n_avail, opts.batch)
+                fn, t_org = law
+                if schedule.kind == "zoh":
+                    times = [t0 + (k_tick + k) * period for k in range(K + 1)]
+                    d_at = [t + k * period for k in range(K)]
+                else:
+                    d_at = times[:K]
+                D = (np.array([disturbance(tk) for tk in d_at]).T
                      if disturbed else np.zeros((nu, K)))
                 ng = rt.stepper.n_guards
                 try:
-                    Z, U, G0, G1 = rt.stepper.batch(controller.dense, K)(
-                        np.r_[x, t], period, D.ravel(order="F"))
+                    Z, U, G0, G1 = rt.stepper.batch(fn.dense, K)(
+                        np.r_[x, t - t_org], h_b, D.ravel(order="F"))
                     Z, U = Z.reshape(K, nx + 1), U.reshape(K, nu)
                     G0, G1 = G0.reshape(K, ng), G1.reshape(K, ng)
                     k_ok = scan_batch(Z, G0, G1, g_prev, armed, rt.directions,
@@ -277,11 +307,15 @@ class Simulator:
                     k_ok = 0
                 n_calls += 1
                 if k_ok < K:
-                    no_batch_at = t0 + (k_tick + k_ok) * period  # redo that period singly
+                    no_batch_at = times[k_ok]  # redo that period singly
                 if k_ok > 0:
+                    if isinstance(controller, SwitchedController):
+                        controller.record_batch(
+                            np.array(times[:k_ok]),
+                            np.vstack([x[None, :], Z[:k_ok - 1, :nx]]))
                     fill_inputs(U[0])
                     for k in range(k_ok):
-                        ts.append(t0 + (k_tick + k + 1) * period)
+                        ts.append(times[k + 1])
                         xs.append(Z[k, :nx].copy())
                         us.append(U[k + 1] if k + 1 < k_ok else None)
                         ms.append(rt.mode.name)
@@ -292,7 +326,8 @@ class Simulator:
                         armed_mask(G1[:k_ok].T, rt.directions[:, None], opts.guard_zero_tol),
                         axis=1)
                     u_ctrl = U[k_ok - 1] - D[:, k_ok - 1]
-                    k_tick += k_ok
+                    if schedule.kind == "zoh":
+                        k_tick += k_ok
                     n_steps += k_ok
                     continue
             if schedule.kind == "continuous" and not fresh:
@@ -471,6 +506,21 @@ class Simulator:
             raise SimulationError(f"event location failed at t={t:.9g} s in mode "
                                   f"{rt.mode.name!r}")
         return best_s, best_i, n_total
+
+
+def _batch_law(controller) -> tuple[CompiledController, float] | None:
+    """The compiled law a batch may use now and its clock origin, or ``None``."""
+    if isinstance(controller, CompiledController):
+        return controller, 0.0
+    return controller.compiled_law()
+
+
+def _batch_size(n_avail: int, batch: int) -> int:
+    """``batch`` periods, or the largest power of two available (few distinct batch sizes,
+    so the compiled batch Functions are reused)."""
+    if n_avail >= batch:
+        return batch
+    return 1 << (int(n_avail).bit_length() - 1)
 
 
 def simulate(system: HybridSystem, x0: np.ndarray, mode: str, t_span: tuple[float, float],

@@ -74,9 +74,11 @@ class OpenLoopController:
         self.tau_max = reference.tau_max
         self.n_calls = 0
         self.n_saturated = 0
+        self.t_last = 0.0  # time of the last call [s]
 
     def __call__(self, t: float, x: np.ndarray, mode: str) -> np.ndarray:
         self.n_calls += 1
+        self.t_last = t
         u = np.array([np.interp(t, self.t, self.u[:, j]) for j in range(6)])
         if np.any(np.abs(u) > self.tau_max):
             self.n_saturated += 1
@@ -181,6 +183,7 @@ class PhaseTracker:
         self.log_k: list[int] = []
         self.log_dx: list[np.ndarray] = []
         self.log_ufb: list[np.ndarray] = []
+        self.t_last = 0.0  # time of the last call [s]
 
     @property
     def saturation_fraction(self) -> float:
@@ -202,6 +205,7 @@ class PhaseTracker:
 
     def __call__(self, t: float, x: np.ndarray, mode: str) -> np.ndarray:
         self.n_calls += 1
+        self.t_last = t
         self._advance(t, mode)
         phases = self.ref.phases
         i = self.idx

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import casadi as ca
@@ -62,7 +62,14 @@ class RunSettings:
         docstring); ``landed_at_end`` is the same test at the very end.
     tracker : TrackerOptions
     jit : bool
-        Compile the integration steps (worth it only for many runs on one plant).
+        Compile the integration steps and the compiled control laws with gcc (~2 s per
+        contact mode and ~1 s per phase law on first use; needed for ~50-100x real time).
+    compiled : bool
+        Run the compiled controllers (:mod:`catjump_opt.track.compiled`: the same laws as
+        CasADi Functions, batched by the simulator between events); ``False`` runs the
+        Python ``OpenLoopController`` / ``PhaseTracker`` (the reference implementation).
+    batch : int
+        Steps per simulator call with a compiled controller (``RunOptions.batch``).
     """
 
     control_dt: float = 1e-3
@@ -72,6 +79,8 @@ class RunSettings:
     judge_margin: float = 0.005
     tracker: TrackerOptions = field(default_factory=TrackerOptions)
     jit: bool = False
+    compiled: bool = True
+    batch: int = 100
 
     def __post_init__(self) -> None:
         for k in ("control_dt", "max_step", "penetration_tol"):
@@ -105,6 +114,9 @@ class RunMetrics:
     wall_time_s: float
     mass_factors: list[list[float]]
     error: str | None = None
+    build_time_s: float = 0.0
+    compiled: bool = False
+    t_reached: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -159,9 +171,31 @@ def make_simulator(reference: Reference, plant: PlantSpec, settings: RunSettings
     return hy, sim
 
 
+def make_controller(reference: Reference, controller: str, plant: PlantSpec,
+                    policy: TVLQRPolicy | None, settings: RunSettings, laws=None):
+    """The run-time controller object of one run (compiled or Python, see ``RunSettings``).
+
+    ``laws``: compiled laws of this reference and policy to reuse
+    (:func:`catjump_opt.track.compiled.build_tracker_laws` / ``open_loop_law``).
+    """
+    noise = SensorNoise(plant.noise, seed=plant.seed)
+    pol = policy if controller != "feedforward" else None
+    if not settings.compiled:
+        if controller == "open-loop":
+            return OpenLoopController(reference)
+        return PhaseTracker(reference, pol, settings.tracker, noise)
+    from catjump_opt.track.compiled import CompiledOpenLoop, CompiledTracker
+
+    if controller == "open-loop":
+        return CompiledOpenLoop(reference, laws)
+    return CompiledTracker(reference, pol, settings.tracker, noise, laws=laws,
+                           jit=settings.jit)
+
+
 def run_tracking(reference: Reference, controller: str, plant: PlantSpec,
                  policy: TVLQRPolicy | None = None, settings: RunSettings | None = None,
-                 simulator: tuple[RobotHybrid, Simulator] | None = None) -> TrackRun:
+                 simulator: tuple[RobotHybrid, Simulator] | None = None,
+                 laws=None) -> TrackRun:
     """Simulate one jump under ``controller`` on the plant of ``plant``.
 
     Parameters
@@ -178,25 +212,33 @@ def run_tracking(reference: Reference, controller: str, plant: PlantSpec,
     settings : RunSettings
     simulator : (RobotHybrid, Simulator), optional
         Reuse compiled steppers (same plant!).
+    laws : optional
+        Compiled laws to reuse (see :func:`make_controller`).
 
     Returns
     -------
     TrackRun
         A simulation failure (``SimulationError``) is reported in ``metrics.error`` with
-        ``landed = False``, never raised.
+        ``landed = False``, never raised.  ``metrics.realtime_factor`` is simulated time over
+        the wall time of the simulation itself; the one-off construction (steppers, JIT,
+        compiled laws and their batch Functions for the reference's modes) is
+        ``metrics.build_time_s``.  A failed run's factor uses the time it reached.
     """
     if controller not in CONTROLLERS:
         raise ConfigError("controller", f"expected one of {CONTROLLERS}, got {controller!r}")
     settings = settings or RunSettings()
     if controller in ("tvlqr", "ilc") and policy is None:
         raise ConfigError("controller", f"{controller!r} needs a TVLQR policy")
+    build0 = time.perf_counter()
     hy, sim = simulator or make_simulator(reference, plant, settings)
-    noise = SensorNoise(plant.noise, seed=plant.seed)
-    if controller == "open-loop":
-        ctrl = OpenLoopController(reference)
-    else:
-        ctrl = PhaseTracker(reference, policy if controller != "feedforward" else None,
-                            settings.tracker, noise)
+    ctrl = make_controller(reference, controller, plant, policy, settings, laws)
+    for ph in reference.phases:
+        sim.runtime(ph.label)
+    if settings.compiled:
+        from catjump_opt.track.compiled import warm_up
+
+        warm_up(sim, ctrl, reference, settings.batch)
+    build = time.perf_counter() - build0
     t_end = reference.t_end + settings.t_extra
     dist = plant.disturbance_signal(t_end + 1.0)
     wall0 = time.perf_counter()
@@ -205,13 +247,14 @@ def run_tracking(reference: Reference, controller: str, plant: PlantSpec,
     try:
         res = sim.run(reference.x0, reference.phases[0].label, (0.0, t_end), ctrl,
                       ControlSchedule.continuous(settings.control_dt), dist,
-                      options=RunOptions(max_step=settings.max_step))
+                      options=RunOptions(max_step=settings.max_step, batch=settings.batch))
     except SimulationError as e:
         error = str(e)
     wall = time.perf_counter() - wall0
     metrics = evaluate(reference, controller, plant, res, ctrl, wall, error,
                        penetration_tol=settings.penetration_tol,
                        judge_margin=settings.judge_margin)
+    metrics = replace(metrics, build_time_s=build, compiled=settings.compiled)
     return TrackRun(metrics, res, ctrl, hy)
 
 
@@ -221,7 +264,7 @@ def evaluate(reference: Reference, controller: str, plant: PlantSpec, res: SimRe
              judge_margin: float = 0.005) -> RunMetrics:
     """Metrics of a run (see the module docstring for ``landed``)."""
     last = reference.phases[-1]
-    pe = ctrl.phase_errors() if isinstance(ctrl, PhaseTracker) else {}
+    pe = ctrl.phase_errors() if hasattr(ctrl, "phase_errors") else {}
     max_err: dict[str, float | None] = {}
     rms_err: dict[str, float | None] = {}
     for ph in reference.phases:
@@ -232,8 +275,10 @@ def evaluate(reference: Reference, controller: str, plant: PlantSpec, res: SimRe
         dq = v["dx"][:, : ph.n]
         max_err[ph.name] = float(np.max(np.abs(dq)))
         rms_err[ph.name] = float(np.sqrt(np.mean(dq**2)))
-    if isinstance(ctrl, OpenLoopController) and res is not None:
+    if not hasattr(ctrl, "phase_errors") and res is not None:  # open loop
         max_err, rms_err = _clock_errors(reference, res)
+    t_reached = (float(res.t[-1] - res.t[0]) if res is not None
+                 else float(getattr(ctrl, "t_last", 0.0) or 0.0))
     landed = landed_end = False
     landing_error, pen, final_mode, status, events = None, math.nan, "", "error", []
     if res is not None:
@@ -264,13 +309,12 @@ def evaluate(reference: Reference, controller: str, plant: PlantSpec, res: SimRe
         criterion=tracking_criterion(pe) if pe else math.nan,
         final_mode=final_mode, status=status, events=events,
         max_penetration_m=float(pen),
-        realtime_factor=(float(res.t[-1] - res.t[0]) / wall) if res is not None else 0.0,
-        wall_time_s=wall, mass_factors=plant.mass_factors().tolist(), error=error)
+        realtime_factor=t_reached / wall if wall > 0 else 0.0,
+        wall_time_s=wall, mass_factors=plant.mass_factors().tolist(), error=error,
+        t_reached=t_reached)
 
 
 def _head(res: SimResult, n: int) -> SimResult:
-    from dataclasses import replace
-
     n = max(n, 1)
     return replace(res, t=res.t[:n], x=res.x[:n], u=res.u[:n], mode=res.mode[:n])
 

@@ -33,6 +33,7 @@ class TrackSession:
     weights: TVLQRWeights
     settings: RunSettings = field(default_factory=RunSettings)
     start_phase: str | None = None
+    _laws: dict = field(default_factory=dict, compare=False, repr=False)
 
     @classmethod
     def load(cls, run_dir: str | Path, weights: TVLQRWeights | None = None,
@@ -44,11 +45,38 @@ class TrackSession:
         ref = load_reference(run_dir, settings.control_dt, start_phase)
         return cls(ref, design_tvlqr(ref, weights), weights, settings, start_phase)
 
+    def laws(self, controller: str, reference: Reference | None = None):
+        """Compiled laws of ``controller`` for the session's reference (built once) or for a
+        reference with another feed-forward (``reference``; reuses the compiled cores)."""
+        if not self.settings.compiled:
+            return None
+        from catjump_opt.track.compiled import build_tracker_laws, open_loop_law
+
+        s = self.settings
+        if controller == "open-loop":
+            if reference is not None:
+                return open_loop_law(reference)
+            if "open-loop" not in self._laws:
+                self._laws["open-loop"] = open_loop_law(self.reference)
+            return self._laws["open-loop"]
+        policy = None if controller == "feedforward" else self.policy
+        key = "feedforward" if policy is None else "tvlqr"
+        if reference is None:
+            if key not in self._laws:
+                self._laws[key] = build_tracker_laws(self.reference, policy, s.tracker, s.jit)
+            return self._laws[key]
+        ckey = key + ":cores"
+        if ckey not in self._laws:
+            self._laws[ckey] = build_tracker_laws(self.reference, policy, s.tracker, s.jit,
+                                                  jit_tables=False).cores
+        return build_tracker_laws(reference, policy, s.tracker, s.jit,
+                                  cores=self._laws[ckey])
+
     def run(self, controller: str, plant: PlantSpec, reference: Reference | None = None,
             simulator=None) -> TrackRun:
         """One run (``reference`` overrides the feed-forward, e.g. an ILC trial)."""
         return run_tracking(reference or self.reference, controller, plant, self.policy,
-                            self.settings, simulator)
+                            self.settings, simulator, laws=self.laws(controller, reference))
 
     def ilc(self, plant: PlantSpec, options: ILCOptions | None = None
             ) -> tuple[ILCHistory, TrackRun]:

@@ -1,0 +1,480 @@
+"""Compiled tracking controllers: the laws of :mod:`catjump_opt.track.controller` as CasADi
+Functions, so the simulator integrates whole batches of steps per call.
+
+* :class:`CompiledTracker`: the same law as :class:`~catjump_opt.track.controller.PhaseTracker`
+  (feed-forward + TVLQR per phase in the phase's view coordinates, contact safeguard,
+  saturation, event-driven phase switching).  Per phase one Function ``(s, x) -> (u, info)``
+  of the phase time ``s`` and the redundant simulator state ``x`` (24): the redundant -> view
+  map, the grid lookup (index ``k = floor(s / dt + 1e-9)`` and linear interpolation of the
+  reference, gain ``K[k]``; the tables are constants read with a symbolic index), the law,
+  the least-norm safeguard (the normal force is affine in ``tau``; same Newton-law formula as
+  :class:`~catjump_opt.track.controller.NormalForce`, with a symbolic Cholesky solve) and the
+  saturation.  A stance followed by a flight carries the flight's law for ``s > duration``
+  (short-circuit ``if_else``), as the Python tracker does.  The phase logic stays in Python
+  (:class:`~catjump_opt.sim.control.SwitchedController`): at its first call after an event the
+  tracker advances the phase exactly like ``PhaseTracker`` and hands the engine that phase's
+  Function with the clock origin ``t_switch``; the engine batches the steps until the next
+  event and reports the calls it made.  Logs (grid index, state error, feedback torque,
+  saturation and safeguard flags) are outputs of the same Function: evaluated at the call for
+  Python calls, and afterwards (one vectorised ``map`` per batch) for batched calls.
+* :class:`CompiledOpenLoop`: the clock replay of
+  :class:`~catjump_opt.track.controller.OpenLoopController` (``numpy.interp`` semantics).
+
+With sensor noise (drawn in Python, per call) the tracker does not batch; it is still the
+compiled law, called once per step.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from catjump_opt.control.tvlqr import TVLQRPolicy
+from catjump_opt.model.contact import surface_normal
+from catjump_opt.model.coordinates import redundant_to_minimal
+from catjump_opt.sim.control import CompiledController, SwitchedController
+from catjump_opt.sim.fast_dynamics import chol, chol_solve
+from catjump_opt.sim.integrators import FastCall
+from catjump_opt.track.controller import SensorNoise, TrackerOptions
+from catjump_opt.track.reference import PhaseReference, Reference, view_indices
+
+#: Padded length of the logged state error (the minimal view has 2 x 9 states).
+NDX = 18
+#: ``info`` layout: phase offset (0, or 1 for the next flight's law), grid index k,
+#: state error dx (padded to NDX), reference torque u_ref (6), saturated flag, safeguard flag.
+INFO = 2 + NDX + 6 + 2
+
+
+def _jit(fn: ca.Function, jit_dir: str | None) -> ca.Function:
+    """``fn`` rebuilt JIT-compiled (gcc through CasADi's ``shell`` compiler, temp folder)."""
+    build = tempfile.mkdtemp(prefix=f"catjump_law_{fn.name()}_", dir=jit_dir)
+    opts = {"cse": True, "jit": True, "compiler": "shell", "jit_temp_suffix": True,
+            "jit_cleanup": True, "jit_name": "jit_law",
+            "jit_options": {"flags": ["-O2"], "verbose": False,
+                            "directory": os.path.join(build, "")}}
+    ins = [ca.SX.sym(f"i{k}", fn.sparsity_in(k)) for k in range(fn.n_in())]
+    return ca.Function(f"jit_{fn.name()}", ins, fn(*ins), opts)
+
+
+def _table(rows: np.ndarray) -> tuple[ca.MX, int]:
+    """Constant (N, m) table stored so that row ``k`` is the non-zeros ``k m .. k m + m - 1``."""
+    rows = np.atleast_2d(np.asarray(rows, dtype=float))
+    return ca.MX(ca.DM(np.ascontiguousarray(rows.T))), rows.shape[1]
+
+
+def _row(table: tuple[ca.MX, int], k: ca.MX) -> ca.MX:
+    T, m = table
+    return T.get_nz(False, k * m + ca.DM(np.arange(m)))
+
+
+def view_state_sx(ph: PhaseReference, x: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """``(x_v, p)`` of the phase's view from the redundant state (same map as ``ViewMap``)."""
+    q, dq = x[:12], x[12:]
+    if ph.view.pinned is not None:
+        iq, ip = view_indices(ph.view.name)
+        return ca.vertcat(q[iq.tolist()], dq[iq.tolist()]), q[ip.tolist()]
+    qm = redundant_to_minimal(q, ph.view.params)
+    return ca.vertcat(qm, ca.jtimes(qm, q, dq)), ca.SX(0, 1)
+
+
+def normal_force_sx(ph: PhaseReference, xv: ca.SX, p: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """``(f0, b)``: predicted normal force ``f0 + b . tau`` [N] on the pinned toe (nominal model).
+
+    The formula of :class:`~catjump_opt.track.controller.NormalForce`
+    (``f = m (a_com + g e_y)``, ``ddq_v = M^-1 (B tau + h)``) with a symbolic Cholesky solve.
+    """
+    view = ph.view
+    n = view.n
+    q, dq = xv[:n], xv[n:]
+    a = ca.SX.sym("a", n)
+    bias = view.com_acc(q, dq, ca.SX.zeros(n), p)
+    Jc = ca.jacobian(view.com_acc(q, dq, a, p), a)  # constant in a (affine map)
+    h = view.friction(ph.mode)(q, dq, p) - view.Cdq(q, dq, p) - view.G(q, p)
+    M = view.M(q, p)
+    sol = chol_solve(chol(M), ca.horzcat(h, view.B(q, p)))
+    normal = ca.DM(np.array(surface_normal(ph.mode.contacts[0][1]), dtype=float))
+    mass = view.params.mass
+    nJ = mass * ca.mtimes(normal.T, Jc)
+    g = ca.DM([0.0, view.params.g])
+    f0 = ca.mtimes(nJ, sol[:, 0]) + mass * ca.mtimes(normal.T, bias + g)
+    return f0, ca.mtimes(nJ, sol[:, 1:]).T
+
+
+def phase_core(ph: PhaseReference, feedback: bool, safeguard: bool, last: bool,
+               options: TrackerOptions, tau_max: float) -> ca.Function:
+    """SX law of one phase given the two grid rows around ``s``.
+
+    ``(s, x, x_k, x_k1, u_k, u_k1, s_k, s_k1, K_k) -> (u, dx (NDX), u_ref, saturated,
+    safeguard)`` with ``K_k`` the gain (6, 2n) column-major (ignored without feedback).
+    """
+    n2 = 2 * ph.n
+    s = ca.SX.sym("s")
+    x = ca.SX.sym("x", 24)
+    xk, xk1 = ca.SX.sym("xk", n2), ca.SX.sym("xk1", n2)
+    uk, uk1 = ca.SX.sym("uk", 6), ca.SX.sym("uk1", 6)
+    sk, sk1 = ca.SX.sym("sk"), ca.SX.sym("sk1")
+    Kk = ca.SX.sym("Kk", 6 * n2)
+    xv, p = view_state_sx(ph, x)
+    inside = sk1 > sk  # k + 1 < N
+    w = ca.if_else(inside, ca.fmin(ca.fmax((s - sk) / ca.if_else(inside, sk1 - sk, 1.0), 0.0),
+                                   1.0), 0.0)
+    xr = (1 - w) * xk + w * xk1
+    ur = (1 - w) * uk + w * uk1
+    dx = xv - xr
+    u = ur - ca.mtimes(ca.reshape(Kk, 6, n2), dx) if feedback else ur
+    sg = ca.SX(0)
+    if safeguard:
+        fmin = float(options.min_normal_force)
+        f0, b = normal_force_sx(ph, xv, p)
+        fn = f0 + ca.dot(b, u)
+        bb = ca.dot(b, b)
+        on = ca.SX(1) if last else s < ph.duration - options.release_time
+        sg = ca.logic_and(ca.logic_and(on, fn < fmin), bb > 0)
+        u = ca.if_else(sg, u + (fmin - fn) * b / ca.if_else(bb > 0, bb, 1.0), u)
+    sat = ca.mmax(ca.fabs(u)) > tau_max
+    u = ca.fmin(ca.fmax(u, -tau_max), tau_max)
+    dxp = ca.vertcat(dx, ca.SX.zeros(NDX - n2))
+    return ca.Function(f"core_{ph.name}", [s, x, xk, xk1, uk, uk1, sk, sk1, Kk],
+                       [u, dxp, ur, sat, sg], {"cse": True})
+
+
+def _phase_out(ph: PhaseReference, core: ca.Function, K: np.ndarray | None, s: ca.MX,
+               x: ca.MX, offset: float) -> ca.MX:
+    """MX ``[u (6); info (INFO)]`` of one phase at phase time ``s``."""
+    N = ph.n_grid
+    k = ca.fmin(ca.fmax(ca.floor(s / ph.dt + 1e-9), 0), N - 1)
+    k1 = ca.fmin(k + 1, N - 1)
+    X, U, S = _table(ph.x), _table(ph.u), _table(ph.s[:, None])
+    Kt = _table(K.transpose(0, 2, 1).reshape(N, -1)) if K is not None else None
+    Kk = _row(Kt, k) if Kt is not None else ca.MX.zeros(6 * 2 * ph.n)
+    u, dxp, ur, sat, sg = core(s, x, _row(X, k), _row(X, k1), _row(U, k), _row(U, k1),
+                               _row(S, k), _row(S, k1), Kk)
+    return ca.vertcat(u, offset, k, dxp, ur, sat, sg)
+
+
+@dataclass(frozen=True)
+class TrackerLaws:
+    """The compiled laws of one reference + policy (reusable across runs of that pair).
+
+    Attributes
+    ----------
+    laws : tuple of casadi.Function
+        Per phase ``(s, x) -> (u (6), info (INFO))``.
+    controllers : tuple of CompiledController
+        The same, as engine laws.
+    fast : tuple of FastCall
+        For single calls.
+    cores : tuple of casadi.Function
+        The SX cores (:func:`phase_core`); they do not depend on the tables, so laws of the
+        same phases with another feed-forward (ILC trials) can reuse them.
+    """
+
+    laws: tuple
+    controllers: tuple
+    fast: tuple
+    cores: tuple
+
+    def info(self, i: int, s: np.ndarray, X: np.ndarray) -> np.ndarray:
+        """``(u, info)`` rows (M, 6 + INFO) of phase ``i``'s law at ``s`` (M,), ``X`` (M, 24)."""
+        f = self.laws[i].map(s.size)
+        u, info = f(s[None, :], X.T)
+        return np.vstack([np.array(u), np.array(info)]).T
+
+
+def build_tracker_laws(reference: Reference, policy: TVLQRPolicy | None,
+                       options: TrackerOptions | None = None, jit: bool = False,
+                       jit_dir: str | None = None, cores: tuple | None = None,
+                       jit_tables: bool | None = None) -> TrackerLaws:
+    """One compiled law per phase (see module docstring).
+
+    Parameters
+    ----------
+    jit : bool
+        Compile with gcc.  With ``jit_tables`` (default: ``jit`` when no ``cores`` are given)
+        the whole law, tables included, is one compiled Function (fastest; ~0.3-1.5 s per
+        phase); otherwise only the SX cores are compiled and the tables stay constants of
+        the MX wrapper (rebuilt in milliseconds for another feed-forward).
+    cores : tuple, optional
+        Cores of an earlier build on the same phases (``TrackerLaws.cores``).
+    """
+    opts = options or TrackerOptions()
+    phases = reference.phases
+    feedback = policy is not None and opts.feedback
+    if jit_tables is None:
+        jit_tables = jit and cores is None
+    if cores is None:
+        built = []
+        for i, ph in enumerate(phases):
+            safeguard = not ph.is_flight and opts.min_normal_force is not None
+            core = phase_core(ph, feedback, safeguard, i == len(phases) - 1, opts,
+                              reference.tau_max)
+            built.append(_jit(core, jit_dir) if jit and not jit_tables else core)
+        cores = tuple(built)
+    gains = [policy.gains(ph.name).K if feedback else None for ph in phases]
+    laws = []
+    for i, ph in enumerate(phases):
+        s = ca.MX.sym("s")
+        x = ca.MX.sym("x", 24)
+        out = _phase_out(ph, cores[i], gains[i], s, x, 0.0)
+        if not ph.is_flight and i + 1 < len(phases) and phases[i + 1].is_flight:
+            nxt = _phase_out(phases[i + 1], cores[i + 1], gains[i + 1], s - ph.duration, x,
+                             1.0)
+            sw = ca.Function(f"sw_{ph.name}", [s, x], [ca.if_else(s > ph.duration, nxt, out,
+                                                                  True)])
+            out = sw(s, x)
+        law = ca.Function(f"law_{ph.name}", [s, x], [out[:6], out[6:]])
+        if jit and jit_tables:
+            law = _jit_mx(law, jit_dir)
+        laws.append(law)
+    return TrackerLaws(tuple(laws), tuple(CompiledController(f) for f in laws),
+                       tuple(FastCall(f) for f in laws), cores)
+
+
+def _jit_mx(fn: ca.Function, jit_dir: str | None) -> ca.Function:
+    """An MX Function rebuilt JIT-compiled as a whole (constants become C arrays)."""
+    build = tempfile.mkdtemp(prefix=f"catjump_law_{fn.name()}_", dir=jit_dir)
+    opts = {"jit": True, "compiler": "shell", "jit_temp_suffix": True, "jit_cleanup": True,
+            "jit_name": "jit_law",
+            "jit_options": {"flags": ["-O2"], "verbose": False,
+                            "directory": os.path.join(build, "")}}
+    ins = [ca.MX.sym(f"i{k}", fn.sparsity_in(k)) for k in range(fn.n_in())]
+    return ca.Function(f"jit_{fn.name()}", ins, fn(*ins), opts)
+
+
+class CompiledTracker(SwitchedController):
+    """:class:`~catjump_opt.track.controller.PhaseTracker` with compiled phase laws (one run).
+
+    Same parameters and the same read-outs (``saturation_fraction``, ``off_nominal_calls``,
+    ``safeguard_calls``, ``switch_times``, :meth:`phase_errors`); ``laws`` reuses compiled
+    laws of the same reference and policy.
+    """
+
+    def __init__(self, reference: Reference, policy: TVLQRPolicy | None,
+                 options: TrackerOptions | None = None, noise: SensorNoise | None = None,
+                 laws: TrackerLaws | None = None, jit: bool = False):
+        self.ref = reference
+        self.policy = policy
+        self.opts = options or TrackerOptions()
+        self.noise = noise or SensorNoise()
+        self._rng = self.noise.generator()
+        self.tau_max = reference.tau_max
+        self.laws = laws or build_tracker_laws(reference, policy, self.opts, jit)
+        self.idx = 0
+        self.t_switch: float | None = None
+        self.switch_times: list[tuple[str, float]] = []
+        self._off = False  # the last call's mode is off-nominal
+        # chronological chunks: ("call", phase, off, row) or ("batch", phase, off, t_org, T, X)
+        self._chunks: list[tuple] = []
+        self._logs: dict | None = None
+        self.t_last = 0.0  # time of the last evaluation [s]
+
+    # -- engine interface ------------------------------------------------------------------
+
+    def _advance(self, t: float, mode: str) -> bool:
+        """``PhaseTracker._advance``; returns whether this call is off-nominal."""
+        phases = self.ref.phases
+        if self.t_switch is None:
+            self.t_switch = t
+        if mode == phases[self.idx].label:
+            return False
+        for j in (self.idx + 1, self.idx + 2):
+            if j < len(phases) and phases[j].label == mode:
+                self.idx = j
+                self.t_switch = t
+                self.switch_times.append((phases[j].name, t))
+                return False
+        return True
+
+    def __call__(self, t: float, x: np.ndarray, mode: str) -> np.ndarray:
+        self._logs = None
+        self._off = self._advance(t, mode)
+        xm = x + self.noise.sample(self._rng, x.size) if self.noise.std > 0 else x
+        u, info = self.laws.fast[self.idx](t - self.t_switch, xm)
+        self._chunks.append(("call", self.idx, self._off, np.r_[u, info]))
+        self.t_last = t
+        return u
+
+    def compiled_law(self) -> tuple[CompiledController, float] | None:
+        if self.noise.std > 0 or self.t_switch is None:
+            return None
+        return self.laws.controllers[self.idx], self.t_switch
+
+    def record_batch(self, t: np.ndarray, x: np.ndarray) -> None:
+        self._logs = None
+        self._chunks.append(("batch", self.idx, self._off, self.t_switch, t, x))
+        self.t_last = float(t[-1])
+
+    # -- read-outs -------------------------------------------------------------------------
+
+    def _materialise(self) -> dict:
+        if self._logs is not None:
+            return self._logs
+        rows, phase, off = [], [], []
+        for c in self._chunks:
+            if c[0] == "call":
+                rows.append(c[3][None, :])
+                phase.append(np.array([c[1]]))
+                off.append(np.array([c[2]]))
+            else:
+                _, i, o, t_org, T, X = c
+                rows.append(self.laws.info(i, T - t_org, X))
+                phase.append(np.full(T.size, i))
+                off.append(np.full(T.size, o))
+        R = np.vstack(rows) if rows else np.zeros((0, 6 + INFO))
+        base = np.concatenate(phase) if phase else np.zeros(0, dtype=int)
+        self._logs = {
+            "u": R[:, :6], "phase": (base + np.rint(R[:, 6])).astype(int),
+            "k": np.rint(R[:, 7]).astype(int), "dx": R[:, 8:8 + NDX],
+            "u_ref": R[:, 8 + NDX:14 + NDX], "sat": R[:, 14 + NDX] > 0.5,
+            "sg": R[:, 15 + NDX] > 0.5,
+            "off": np.concatenate(off).astype(bool) if off else np.zeros(0, dtype=bool),
+        }
+        return self._logs
+
+    @property
+    def n_calls(self) -> int:
+        return int(self._materialise()["u"].shape[0])
+
+    @property
+    def n_saturated(self) -> int:
+        return int(np.sum(self._materialise()["sat"]))
+
+    @property
+    def safeguard_calls(self) -> int:
+        return int(np.sum(self._materialise()["sg"]))
+
+    @property
+    def off_nominal_calls(self) -> int:
+        return int(np.sum(self._materialise()["off"]))
+
+    @property
+    def saturation_fraction(self) -> float:
+        return self.n_saturated / max(self.n_calls, 1)
+
+    @property
+    def log_phase(self) -> list[int]:
+        return self._materialise()["phase"].tolist()
+
+    @property
+    def log_k(self) -> list[int]:
+        return self._materialise()["k"].tolist()
+
+    def phase_errors(self) -> dict[str, dict[str, np.ndarray]]:
+        """As ``PhaseTracker.phase_errors``: per phase ``k``, ``dx`` (M, 2n), ``u_fb`` (M, 6)."""
+        lg = self._materialise()
+        out = {}
+        for i, ph in enumerate(self.ref.phases):
+            sel = lg["phase"] == i
+            out[ph.name] = {"k": lg["k"][sel], "dx": lg["dx"][sel, :2 * ph.n],
+                            "u_fb": lg["u"][sel] - lg["u_ref"][sel]}
+        return out
+
+
+def open_loop_law(reference: Reference) -> ca.Function:
+    """``(t, x) -> (u (6), saturated (1))``: ``numpy.interp`` of the reference torques by the
+    clock over all phases (duplicate boundary times included), clipped at ``±tau_max``."""
+    T = np.concatenate([p.t_start + p.s for p in reference.phases])
+    U = np.vstack([p.u for p in reference.phases])
+    M = T.size
+    t = ca.MX.sym("t")
+    x = ca.MX.sym("x", 24)
+    tab_t, tab_u = _table(T[:, None]), _table(U)
+    # largest j with T[j] <= t (numpy's search), limited to an interval
+    j = ca.fmin(ca.fmax(ca.sum1(ca.le(ca.DM(T), t)) - 1, 0), M - 2)
+    tj, tj1 = _row(tab_t, j), _row(tab_t, j + 1)
+    uj, uj1 = _row(tab_u, j), _row(tab_u, j + 1)
+    ts, us = ca.SX.sym("t"), ca.SX.sym("u", 6 * 2 + 2)
+    a, b = us[12], us[13]
+    u0, u1 = us[:6], us[6:12]
+    slope = (u1 - u0) / ca.if_else(b != a, b - a, 1.0)
+    val = ca.if_else(ts == a, u0, slope * (ts - a) + u0)
+    val = ca.if_else(ts < float(T[0]), ca.DM(U[0]), val)
+    val = ca.if_else(ts >= float(T[-1]), ca.DM(U[-1]), val)
+    tau = float(reference.tau_max)
+    sat = ca.mmax(ca.fabs(val)) > tau
+    core = ca.Function("open_loop_core", [ts, us],
+                       [ca.fmin(ca.fmax(val, -tau), tau), sat], {"cse": True})
+    u, sat = core(t, ca.vertcat(uj, uj1, tj, tj1))
+    return ca.Function("open_loop", [t, x], [u, sat])
+
+
+class CompiledOpenLoop(SwitchedController):
+    """:class:`~catjump_opt.track.controller.OpenLoopController` as a compiled clock law."""
+
+    def __init__(self, reference: Reference, law: ca.Function | None = None):
+        self.law = law if law is not None else open_loop_law(reference)
+        self.controller = CompiledController(self.law)
+        self._fast = FastCall(self.law)
+        self.tau_max = reference.tau_max
+        self._chunks: list[tuple] = []
+        self.t_last = 0.0  # time of the last evaluation [s]
+
+    def __call__(self, t: float, x: np.ndarray, mode: str) -> np.ndarray:
+        u, sat = self._fast(t, x)
+        self._chunks.append(("call", sat))
+        self.t_last = t
+        return u
+
+    def compiled_law(self) -> tuple[CompiledController, float]:
+        return self.controller, 0.0
+
+    def record_batch(self, t: np.ndarray, x: np.ndarray) -> None:
+        self._chunks.append(("batch", t, x))
+        self.t_last = float(t[-1])
+
+    def _sat(self) -> np.ndarray:
+        out = []
+        for c in self._chunks:
+            if c[0] == "call":
+                out.append(np.asarray(c[1]).reshape(-1))
+            else:
+                _, sat = self.law.map(c[1].size)(c[1][None, :], c[2].T)
+                out.append(np.array(sat).reshape(-1))
+        return np.concatenate(out) > 0.5 if out else np.zeros(0, dtype=bool)
+
+    @property
+    def n_calls(self) -> int:
+        return int(self._sat().size)
+
+    @property
+    def n_saturated(self) -> int:
+        return int(np.sum(self._sat()))
+
+    @property
+    def saturation_fraction(self) -> float:
+        s = self._sat()
+        return float(np.sum(s)) / max(s.size, 1)
+
+
+def batch_sizes(batch: int) -> list[int]:
+    """The batch lengths the simulator uses (``batch`` and the powers of two below it)."""
+    sizes = [batch] if batch > 1 else []
+    k = 1 << (max(batch - 1, 1).bit_length() - 1)
+    while k >= 2:
+        if k != batch:
+            sizes.append(k)
+        k //= 2
+    return sizes
+
+
+def warm_up(sim, controller, reference: Reference, batch: int) -> None:
+    """Build the simulator's batch Functions of every (phase mode, phase law) pair in advance.
+
+    So the timed run does not pay for them (~1-2 ms each).  Off-nominal modes are built on
+    first use.
+    """
+    if isinstance(controller, CompiledOpenLoop):
+        pairs = [(ph.label, controller.controller) for ph in reference.phases]
+    elif isinstance(controller, CompiledTracker):
+        pairs = [(ph.label, controller.laws.controllers[i])
+                 for i, ph in enumerate(reference.phases)]
+    else:
+        return
+    for label, law in pairs:
+        rt = sim.runtime(label)
+        for n in batch_sizes(batch):
+            rt.stepper.batch(law.dense, n)
