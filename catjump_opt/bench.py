@@ -81,8 +81,8 @@ class SolveFigures:
         -1 if not measured).
     backsolve_cpu_s : float
         Part of ``linear_solver_cpu_s`` in back-solves [s].
-    compiled_phases : int
-        Phases whose per-interval derivatives ran as compiled C.
+    compiled_blocks : int
+        Blocks (phases and the rest block) whose derivatives ran as compiled C.
     """
 
     label: str
@@ -106,7 +106,7 @@ class SolveFigures:
     linear_solver_cpu_s: float = float("nan")
     factorizations: int = -1
     backsolve_cpu_s: float = float("nan")
-    compiled_phases: int = 0
+    compiled_blocks: int = 0
 
     @property
     def total_time_s(self) -> float:
@@ -309,7 +309,7 @@ def _figures(label: str, sol, n_intervals: int, cpu: float) -> SolveFigures:
         solve_time_s=float(r.solve_time_s), eval_time_s=float(r.eval_time_s),
         ipopt_time_s=float(r.ipopt_time_s), evaluations=evals,
         max_violation=float(r.max_violation.value), peak_rss_mb=_peak_rss_mb(),
-        cpu_time_s=cpu, compiled_phases=len(getattr(r, "compiled_phases", ())),
+        cpu_time_s=cpu, compiled_blocks=len(getattr(r, "compiled_blocks", ())),
     )
 
 
@@ -664,7 +664,7 @@ def format_report(rep: BenchReport) -> str:
         out.append(_row(f"  eval {name} [ms/call x calls]", f"{per:.3f} x {calls}"))
     out += _ipopt_rows(c)
     out.append(_row("compiled derivatives (codegen)",
-                    f"{c.compiled_phases} phases ({rep.codegen})"))
+                    f"{c.compiled_blocks} blocks ({rep.codegen})"))
     out.append(_row("max constraint violation", f"{c.max_violation:.2e}"))
     out.append(_row("CPU time, model+build+solve [s]", f"{c.cpu_time_s:.3f}"))
     out.append(_row("peak memory [MB]", f"{c.peak_rss_mb:.0f}"))

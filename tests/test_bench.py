@@ -74,7 +74,7 @@ def test_bench_command_prints_every_field(tmp_path, capsys):
     assert cold["factorizations"] >= 3
     assert 0 < cold["linear_solver_cpu_s"] <= cold["ipopt_cpu_s"]
     assert 0 <= cold["backsolve_cpu_s"] <= cold["linear_solver_cpu_s"]
-    assert data["codegen"] == "auto" and cold["compiled_phases"] == 0  # empty private cache
+    assert data["codegen"] == "auto" and cold["compiled_blocks"] == 0  # empty private cache
     assert data["warm"]["factorizations"] >= 1
     assert set(cold["evaluations"]) >= {"f", "g", "grad_f", "jac_g", "hess_l"}
     assert all(cold["evaluations"][k]["calls"] >= 1 for k in ("f", "g", "jac_g", "hess_l"))
@@ -119,7 +119,7 @@ def test_bench_codegen_comparison(tmp_path, capsys):
     data = json.loads(out.read_text())
     sx, c = data["codegen_compare"]
     assert (sx["label"], c["label"]) == ("SX", "C")
-    assert sx["compiled_phases"] == 0 and c["compiled_phases"] == 5
+    assert sx["compiled_blocks"] == 0 and c["compiled_blocks"] == 6  # 5 phases + the rest
     assert c["objective"] == pytest.approx(sx["objective"], rel=1e-9)
     assert c["iterations"] == sx["iterations"] == 3
     assert list((tmp_path / "cache").glob("*.so"))  # written to the private cache only

@@ -90,8 +90,8 @@ class Derivatives:
     local : dict of str -> casadi.Function
         The per-interval ``jac``/``hess``/``grad`` SX Functions by ``"<phase>.<kind>"``.
     compiled : dict of str -> str
-        Phase name -> path of the compiled library used for it (phases evaluated by the SX
-        virtual machine are absent).
+        Phase name (``"<rest>"`` for the final-point/boundary/link rows) -> path of the
+        compiled library used for it (those evaluated by the SX virtual machine are absent).
     """
 
     grad_f: ca.Function
@@ -191,6 +191,7 @@ def _sum_matrix(n_out: int, targets: np.ndarray) -> ca.DM:
     return ca.DM(sp, 1.0)
 
 
+
 # ---------------------------------------------------------------------------------------------
 # C code generation with an on-disk cache
 
@@ -273,29 +274,41 @@ def _compile_all(jobs: dict[str, str], cc: str, folder: Path) -> None:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _fingerprint(blk: IntervalBlock, obj_scale: float, cc: str) -> str:
-    """Cheap key of what the generated source of ``blk`` depends on (the index of the cache).
+#: Name of the rest block (final-point, boundary, link rows) among the compiled items.
+REST = "<rest>"
 
-    The serialized interval Function, the scales and shapes, the objective scale, CasADi's
+
+def _describe(blk: IntervalBlock, obj_scale: float) -> list[str]:
+    """What the derivative Functions of ``blk`` are made of (for :func:`_fingerprint`)."""
+    return [blk.function.serialize(), repr(blk.shapes), repr(obj_scale),
+            np.asarray(blk.var_scale, dtype=float).tobytes().hex()]
+
+
+def _fingerprint(parts: list[str], cc: str) -> str:
+    """Cheap key of what a generated source depends on (the index of the cache).
+
+    ``parts`` (the serialized Function and its scales, see :func:`_describe`), CasADi's
     version, the compiler and flags, and the code of this module that differentiates and
     generates: computing it costs milliseconds, generating the source about 0.2 s a phase.
     """
     h = hashlib.sha256()
     try:
-        code = inspect.getsource(_local_derivatives) + inspect.getsource(_source)
+        code = "".join(inspect.getsource(f) for f in (_local_derivatives, _rest_derivatives,
+                                                      _source, _renamed))
     except (OSError, TypeError):  # pragma: no cover - no source files: no index hits
-        code = str(os.getpid())
-    for part in (blk.function.serialize(), repr(blk.shapes), repr(obj_scale),
-                 np.asarray(blk.var_scale, dtype=float).tobytes().hex(), ca.__version__,
-                 os.path.basename(cc), " ".join(CC_FLAGS), code):
+        code = f"{os.getpid()}-{id(h)}"
+    for part in (*parts, ca.__version__, os.path.basename(cc), " ".join(CC_FLAGS), code):
         h.update(part.encode())
         h.update(b"\0")
     return h.hexdigest()
 
 
-def _compiled_locals(blocks, locs: dict[str, _Local], obj_scale: float,
+def _compiled_locals(locs: dict[str, _Local], parts: dict[str, list[str]],
                      mode: str) -> dict[str, tuple[_Local, str]]:
-    """Phase -> (compiled local Functions, library path) for the phases that get them.
+    """Name -> (compiled local Functions, library path) for the items that get them.
+
+    ``locs`` are the SX local Functions by phase name (and :data:`REST`), ``parts`` their
+    descriptions (:func:`_describe`).
 
     ``auto`` looks the phases up in the index (``index/<fingerprint>`` holds the source key)
     and takes only the hits; ``on`` generates every phase's source, compiles the libraries
@@ -314,7 +327,7 @@ def _compiled_locals(blocks, locs: dict[str, _Local], obj_scale: float,
         return {}
     libs: dict[str, Path] = {}
     missing: dict[str, str] = {}
-    prints = {blk.phase: _fingerprint(blk, obj_scale, cc) for blk in blocks}
+    prints = {name: _fingerprint(parts[name], cc) for name in locs}
     for phase, fp in prints.items():
         entry = index / fp
         key = entry.read_text().strip() if entry.is_file() else ""
@@ -394,7 +407,12 @@ def structured_derivatives(nlp: NLP, parallel: str = "serial",
     h_tr = ([], [])  # hessian: (row, col), row <= col
     local_fns: dict[str, ca.Function] = {}
     locs = {blk.phase: _local_derivatives(blk, obj_scale) for blk in nlp.blocks}
-    compiled = _compiled_locals(nlp.blocks, locs, obj_scale, mode)
+    parts = {blk.phase: _describe(blk, obj_scale) for blk in nlp.blocks}
+    rest = _rest_derivatives(nlp)
+    if rest.hess.is_a("SXFunction"):  # expanded: can be generated too
+        locs[REST] = rest
+        parts[REST] = ["rest", nlp.rest.function.serialize(), str(nlp.n_var)]
+    compiled = _compiled_locals(locs, parts, mode)
     for blk in nlp.blocks:
         loc = locs[blk.phase]
         N = blk.var_index.shape[1]
@@ -427,7 +445,8 @@ def structured_derivatives(nlp: NLP, parallel: str = "serial",
         h_tr[0].append(np.minimum(a, b))
         h_tr[1].append(np.maximum(a, b))
 
-    rest = _rest_derivatives(nlp)
+    if REST in compiled:
+        rest = compiled[REST][0]
     rows = nlp.rest.row_index
     none = ca.MX(0, 1)
     grad_parts.append(rest.grad(x, none))

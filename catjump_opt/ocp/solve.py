@@ -27,12 +27,17 @@ from catjump_opt.trajectory import Segment, Trajectory
 
 Progress = Callable[[int, float, float, float, float], None]
 
-# mumps_mem_percent: Ipopt's default (1000) makes MUMPS allocate 11x its workspace estimate
-# at every factorization; the page faults of that cost ~1 s of system time in a 171-iteration
-# solve of the jump (2.5 factorizations per iteration).  With 20 the iterates are the same (the
-# memory only), and Ipopt doubles it and refactorizes if MUMPS ever runs short.
+# MUMPS settings (docs/performance.md, "Where an iteration goes"):
+# * mumps_mem_percent: Ipopt's default (1000) makes MUMPS allocate 11x its workspace estimate
+#   at every factorization; the page faults cost ~1 s of system time in a 171-iteration solve
+#   of the jump (2.5 factorizations per iteration).  20 changes only the memory (the iterates
+#   agree to rounding); Ipopt doubles it and refactorizes if MUMPS ever runs short.
+# * mumps_pivot_order 0 (AMD) instead of Ipopt's automatic choice (MUMPS picks METIS here):
+#   about half the CPU per factorization of the jump KKT systems (9 vs 14 ms; 16 vs 37 ms on
+#   the 2x mesh).  Pass mumps_pivot_order=7 for the automatic choice.
 _DEFAULT_IPOPT = {"linear_solver": "mumps", "print_level": 0, "sb": "yes",
-                  "hessian_approximation": "exact", "mumps_mem_percent": 20}
+                  "hessian_approximation": "exact", "mumps_mem_percent": 20,
+                  "mumps_pivot_order": 0}
 _DERIVATIVES = ("structured", "casadi")
 _WARM_IPOPT = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9,
                "warm_start_bound_frac": 1e-9, "warm_start_slack_bound_push": 1e-9,
@@ -137,8 +142,9 @@ class SolveResult:
     evaluations : dict of str -> (int, float)
         Per CasADi function of the solver (``nlp_f``, ``nlp_g``, ``nlp_grad_f``,
         ``nlp_jac_g``, ``nlp_hess_l``): number of calls and total wall time in s.
-    compiled_phases : tuple of str
-        Phases whose per-interval derivatives ran as compiled C (``codegen``).
+    compiled_blocks : tuple of str
+        Phases (and ``"<rest>"``, the final-point/boundary/link rows) whose derivatives ran
+        as compiled C (``codegen``).
     """
 
     status: str
@@ -163,7 +169,7 @@ class SolveResult:
     phases: dict[str, PhaseSolution] = field(repr=False)
     p_names: dict[str, tuple[str, ...]] = field(repr=False)
     evaluations: dict[str, tuple[int, float]] = field(default_factory=dict, repr=False)
-    compiled_phases: tuple[str, ...] = ()
+    compiled_blocks: tuple[str, ...] = ()
 
     def summary(self) -> dict[str, Any]:
         """Plain scalars, strings and dicts (JSON-ready) describing the outcome."""
@@ -466,7 +472,7 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     res = _package(nlp, x_opt, lam_x, lam_g, status, success,
                    int(stats.get("iter_count", 0)), solve_time, eval_time, cb_time,
                    build_time + setup_time)
-    return dataclasses.replace(res, evaluations=evals, compiled_phases=compiled)
+    return dataclasses.replace(res, evaluations=evals, compiled_blocks=compiled)
 
 
 def _package(nlp: NLP, x_opt: np.ndarray, lam_x: np.ndarray, lam_g: np.ndarray, status: str,
