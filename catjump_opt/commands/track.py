@@ -42,6 +42,16 @@ def register(sub) -> None:
                    help="robustness table: N seeds x open-loop/tvlqr/tvlqr+ilc x --levels")
     p.add_argument("--levels", default="0.05:0.25,0.1:0.5",
                    help="mass_error:disturbance pairs for --robustness (comma separated)")
+    p.add_argument("--python-controller", action="store_true",
+                   help="run the Python controllers (OpenLoopController / PhaseTracker) instead "
+                        "of the compiled laws the simulator batches (same trajectories, ~10-30x "
+                        "slower)")
+    jit = p.add_mutually_exclusive_group()
+    jit.add_argument("--jit", dest="jit", action="store_true", default=None,
+                     help="compile steps and laws with gcc (default for a single run / ILC)")
+    jit.add_argument("--no-jit", dest="jit", action="store_false",
+                     help="no gcc compilation (default with --runs > 1 or --robustness: every "
+                          "seed is a new plant to compile)")
     p.add_argument("--no-plots", action="store_true")
     p.set_defaults(func=run)
 
@@ -94,6 +104,7 @@ def run(args) -> int:
     from catjump_opt.errors import ConfigError
     from catjump_opt.io import write_json
     from catjump_opt.track.plant import PlantSpec
+    from catjump_opt.track.runner import RunSettings
     from catjump_opt.track.session import TrackSession
 
     if args.runs < 1:
@@ -108,11 +119,14 @@ def run(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    session = TrackSession.load(args.run_dir, weights, start_phase=args.start_phase)
+    jit = args.jit if args.jit is not None else (args.runs == 1 and not args.robustness)
+    settings = RunSettings(jit=bool(jit), compiled=not args.python_controller)
+    session = TrackSession.load(args.run_dir, weights, settings, start_phase=args.start_phase)
     if args.robustness:
         return _robustness(args, session, out, t0)
     report: dict = {"run_dir": str(args.run_dir), "controller": args.controller,
-                    "start_phase": args.start_phase,
+                    "start_phase": args.start_phase, "compiled": settings.compiled,
+                    "jit": settings.jit,
                     "plant": plant.__dict__, "weights": weights.__dict__}
     if args.controller == "ilc":
         hist, last = session.ilc(plant, ILCOptions(gain=args.ilc_gain, trials=args.trials))
@@ -136,6 +150,7 @@ def run(args) -> int:
         report["success_rate"] = sum(bool(r.get("landed")) for r in runs) / len(runs)
         report["success_rate_at_end"] = sum(bool(r.get("landed_at_end")) for r in runs) / len(runs)
         sim_run = first
+    report["realtime_factor"] = sim_run.metrics.realtime_factor
     report["wall_time_s"] = time.perf_counter() - t0
     if sim_run.result is not None:
         session.write_simulation(out / "simulation.csv", sim_run)
@@ -155,9 +170,12 @@ def run(args) -> int:
         if args.controller == "ilc":
             plot_criterion(report["criterion"], out / "ilc_criterion.png")
     m = sim_run.metrics
-    print(f"catjump track {args.run_dir}: {args.controller}, landed={m.landed}, "
-          f"landing error={m.landing_error_m}, saturation={m.saturation_fraction:.3f}, "
-          f"realtime x{m.realtime_factor:.1f}")
+    kind = "python" if args.python_controller else "compiled" + (", jit" if jit else "")
+    print(f"catjump track {args.run_dir}: {args.controller} ({kind}), landed={m.landed}, "
+          f"landing error={m.landing_error_m}, saturation={m.saturation_fraction:.3f}")
+    print(f"simulated {m.t_reached:.4f} s in {m.wall_time_s * 1e3:.1f} ms: realtime factor "
+          f"x{m.realtime_factor:.1f} (build/compile {m.build_time_s:.1f} s, not counted)"
+          + (f"; failed: {m.error}" if m.error else ""))
     if "success_rate" in report and args.runs > 1:
         print(f"success rate {report['success_rate']:.3f} over {args.runs} runs")
     if "criterion" in report:

@@ -253,6 +253,7 @@ class Simulator:
         record(t, x, mode)
         u_ctrl = control(t, x, mode)
         fresh = True  # u_ctrl was just evaluated at t
+        law_called = True  # the controller was called in the current mode segment
         k_tick = 1
         g_prev: np.ndarray | None = None  # guards at the end of the previous accepted step
         armed: np.ndarray | None = None  # guards allowed to fire (see RunOptions)
@@ -263,7 +264,7 @@ class Simulator:
         while t < tf - span_eps:
             law = None
             if (use_batch and armed is not None and g_prev is not None and t != no_batch_at
-                    and not rt.python_guards and not rt.python_project):
+                    and not rt.python_guards and not rt.python_project and law_called):
                 law = _batch_law(controller)
             n_avail = 0
             if law is not None and schedule.kind == "zoh":
@@ -332,8 +333,10 @@ class Simulator:
                     continue
             if schedule.kind == "continuous" and not fresh:
                 u_ctrl = control(t, x, rt.mode.name)
+                law_called = True
             elif schedule.kind == "zoh" and t >= t0 + k_tick * schedule.period - span_eps:
                 u_ctrl = control(t, x, rt.mode.name)
+                law_called = True
                 k_tick = int(math.floor((t - t0) / schedule.period + 1e-9)) + 1
             fresh = False
             t_next = min(tf, t + max_step)
@@ -415,6 +418,8 @@ class Simulator:
                         f"in mode {new_mode!r}")
                 rt, x, t = rt_new, xp, te
                 record(t, x, new_mode)
+                # a SwitchedController picks its law for the new mode in a Python call
+                law_called = not isinstance(controller, SwitchedController)
                 g_prev = None
                 armed = None  # set from the first step's start values
                 continue

@@ -461,11 +461,10 @@ def batch_sizes(batch: int) -> list[int]:
     return sizes
 
 
-def warm_up(sim, controller, reference: Reference, batch: int) -> None:
-    """Build the simulator's batch Functions of every (phase mode, phase law) pair in advance.
-
-    So the timed run does not pay for them (~1-2 ms each).  Off-nominal modes are built on
-    first use.
+def warm_up(sim, controller, reference: Reference, batch: int, h: float = 5e-4) -> None:
+    """Build and call once the simulator's batch Functions of every (phase mode, phase law)
+    pair, so the timed run pays neither their construction (~1-2 ms each) nor the first-call
+    cost of compiled code.  Off-nominal modes are built on first use.
     """
     if isinstance(controller, CompiledOpenLoop):
         pairs = [(ph.label, controller.controller) for ph in reference.phases]
@@ -474,7 +473,14 @@ def warm_up(sim, controller, reference: Reference, batch: int) -> None:
                  for i, ph in enumerate(reference.phases)]
     else:
         return
-    for label, law in pairs:
+    for (label, law), ph in zip(pairs, reference.phases, strict=True):
         rt = sim.runtime(label)
+        q, dq = reference.maps[ph.view.name].to_redundant(ph.x[0], ph.anchor)
+        x = np.concatenate([q, dq])
+        law.dense.call([0.0, x])
+        rt.stepper.step(x, ph.u[0], h)
         for n in batch_sizes(batch):
-            rt.stepper.batch(law.dense, n)
+            try:
+                rt.stepper.batch(law.dense, n)(np.r_[x, 0.0], h, np.zeros(6 * n))
+            except RuntimeError:  # pragma: no cover - only a warm-up
+                pass
