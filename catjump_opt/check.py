@@ -18,6 +18,15 @@ formulation.  At every knot row (``knot = 1``) it verifies:
 * ``torque_limit`` and ``joint_limit``;
 * ``impacts``: at each touchdown the post-impact toe velocity is zero and the robot's
   linear momentum jumps by exactly the exported impulse [N·s].
+
+Between the knots it re-integrates the motion (``resolution``): from each knot row to the
+next one of the same phase, RK4 (20 steps) of the redundant KKT dynamics of the row's contact
+mode under the exported torques (linear between rows), compared with the next knot's
+positions [rad, m].  The collocation enforces nothing between its points, so this is the
+measure of whether the motion is resolved by the mesh — and of whether a tracker can follow
+it.  It is reported with an infinite tolerance by default (coarse meshes of this robot give
+0.1-0.5 rad in the push, see the README); ``catjump check --max-defect TOL`` makes it a
+criterion.
 """
 
 from __future__ import annotations
@@ -44,6 +53,7 @@ TOLERANCES = {
     "torque_limit": 1e-6,
     "joint_limit": 1e-6,
     "impacts": 1e-6,
+    "resolution": float("inf"),
 }
 
 
@@ -195,7 +205,55 @@ def _check_table(table: TrajectoryTable, sol: dict, robot: RobotParams, env: Env
                         float(np.max(th - np.asarray(jmax[chain]))))
             it["joint_limit"].update(max(0.0, v), where)
     _check_impacts(table, sol, model, it["impacts"])
+    _check_resolution(table, model, it["resolution"])
     return rep
+
+
+def _rk4_step(model, mode: ContactMode):
+    import casadi as ca
+
+    from catjump_opt.model.dynamics import build_forward_dynamics
+
+    fd = build_forward_dynamics(model, mode)
+    x = ca.MX.sym("x", 24)
+    t0, t1, h = ca.MX.sym("tau0", 6), ca.MX.sym("tau1", 6), ca.MX.sym("h")
+
+    def f(xx, tau):
+        return ca.vertcat(xx[12:], fd(xx[:12], xx[12:], tau)[0])
+
+    tm = 0.5 * (t0 + t1)
+    k1 = f(x, t0)
+    k2 = f(x + 0.5 * h * k1, tm)
+    k3 = f(x + 0.5 * h * k2, tm)
+    k4 = f(x + h * k3, t1)
+    return ca.Function("rk4", [x, t0, t1, h], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+
+
+def _check_resolution(table: TrajectoryTable, model, item: CheckItem, substeps: int = 20
+                      ) -> None:
+    Q = table.matrix(Q_NAMES)
+    DQ = table.matrix(tuple(f"d_{n}" for n in Q_NAMES))
+    TAU = table.matrix(TAU_NAMES)
+    t = table["t"]
+    phase = np.array(table.phase)
+    knot = table["knot"] > 0.5
+    steps: dict[str, object] = {}
+    for name in table.phases():
+        rows = np.nonzero(phase == name)[0]
+        kn = rows[knot[rows]]
+        for i, j in zip(kn[:-1], kn[1:], strict=True):
+            if t[j] - t[i] <= 1e-12:
+                continue
+            mode = ContactMode(F=table.contact_F[i] or None, R=table.contact_R[i] or None)
+            step = steps.setdefault(mode.label, _rk4_step(model, mode))
+            ts = np.linspace(t[i], t[j], substeps + 1)
+            taus = np.column_stack([np.interp(ts, t[rows], TAU[rows, k]) for k in range(6)])
+            x = np.concatenate([Q[i], DQ[i]])
+            h = (t[j] - t[i]) / substeps
+            for k in range(substeps):
+                x = np.array(step(x, taus[k], taus[k + 1], h)).ravel()
+            item.update(float(np.abs(x[:12] - Q[j]).max()),
+                        f"phase {name}, t = {t[i]:.4f} -> {t[j]:.4f} s")
 
 
 def _check_impacts(table: TrajectoryTable, sol: dict, model, item: CheckItem) -> None:

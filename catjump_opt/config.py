@@ -354,7 +354,7 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
         degree=degree,
         initial={"posture": posture, "rear_toe_x": rear_toe_x, "direction": direction,
                  "joints": joints,
-                 "release_accel": _number(init.get("release_accel", 5.0),
+                 "release_accel": _number(init.get("release_accel", 2.0),
                                           "initial.release_accel", nonneg=True),
                  "min_normal_force": _number(init.get("min_normal_force", 0.1),
                                              "initial.min_normal_force", nonneg=True),

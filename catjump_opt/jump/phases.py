@@ -150,9 +150,32 @@ def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig) -> tuple[PathConst
     )
 
 
+def released_toe_rising(pm: PhaseModel, cfg: ProblemConfig, toe: str) -> PathConstraint:
+    """The toe released at ``t = 0`` accelerates away from the floor all along the first phase.
+
+    ``d²/dt² y_toe >= initial.release_accel`` [m/s²] at every collocation point, so the toe
+    is at least ``a t² / 2`` above the floor: without it the optimiser lets the released toe
+    graze the floor (clearance ``>= 0`` active, or stalled a fraction of a millimetre above
+    it), where any tracking error puts it back on the floor.
+    """
+    n = pm.n
+    nt = n_torque_states(cfg)
+    x = ca.SX.sym("x", 2 * n + nt)
+    u = ca.SX.sym("u", 6)
+    z = ca.SX.sym("z", n)
+    p = ca.SX.sym("p", pm.view.n_params)
+    q, dq = x[:n], x[n: 2 * n]
+    k = POINT_NAMES.index(f"{toe}_toe")
+    y = pm.view.points(q, p)[1, k]
+    vy = ca.jtimes(y, q, dq)
+    ay = ca.jtimes(vy, q, dq) + ca.jtimes(vy, dq, z)
+    return PathConstraint("release_accel", ca.Function(f"rise_{pm.name}", [x, u, z, p], [ay]),
+                          cfg.initial.get("release_accel", 2.0), np.inf)
+
+
 def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
                 p_bounds: tuple[np.ndarray, np.ndarray] | None = None,
-                x0_bounds=None) -> PhaseSpec:
+                x0_bounds=None, released: str | None = None) -> PhaseSpec:
     """The :class:`~catjump_opt.ocp.spec.PhaseSpec` of one jump phase.
 
     Parameters
@@ -165,6 +188,9 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
         Bounds of the toe anchor of a stance phase [m].
     x0_bounds : (lb, ub) or None
         Bounds of the initial state (the first phase starts at rest in a fixed posture).
+    released : str or None
+        Chain (``'F'``/``'R'``) whose toe leaves the floor at the phase start: it must keep
+        rising (:func:`released_toe_rising`).
     """
     view, mode = pm.view, pm.mode
     n = view.n
@@ -208,6 +234,8 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
                 "lift_off", ca.Function(f"lo_{pm.name}", [x, u, z, p], [fn / weight]),
                 0.0, 0.0, where="final"))
     path += list(clearance_constraints(pm, cfg))
+    if released is not None:
+        path.append(released_toe_rising(pm, cfg, released))
 
     if cfg.objective == "time":
         w_effort, w_time = 0.0, 1.0

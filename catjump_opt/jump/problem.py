@@ -135,8 +135,11 @@ def build_jump_problem(cfg: ProblemConfig) -> JumpProblem:
             x0 = np.concatenate([np.array(qp).ravel(), np.zeros(pm.n)])
             x0_bounds = (np.concatenate([x0, np.full(nt, -cfg.tau_max)]),
                          np.concatenate([x0, np.full(nt, cfg.tau_max)]))
+        released = None
+        if i == 0 and not pm.config.is_flight and n_torque_states(cfg):
+            released = "F" if pm.view.pinned == "R" else "R"
         spec_i = build_phase(pm, cfg, last=i == len(models) - 1, p_bounds=p_bounds,
-                             x0_bounds=x0_bounds)
+                             x0_bounds=x0_bounds, released=released)
         if i == 0 and not pm.config.is_flight and n_torque_states(cfg):
             spec_i = replace(spec_i, boundary=spec_i.boundary
                              + start_constraints(pm, cfg, x0_bounds[0][: 2 * pm.n],
@@ -209,5 +212,5 @@ def start_constraints(pm: PhaseModel, cfg: ProblemConfig, x0: np.ndarray,
                            np.full(n, -amax), np.full(n, amax)),
         BoundaryConstraint("start_release_accel",
                            ca.Function("start_release", sig, [a_up]),
-                           cfg.initial.get("release_accel", 5.0), np.inf),
+                           cfg.initial.get("release_accel", 2.0), np.inf),
     )
