@@ -113,6 +113,8 @@ class SwitchedController:
     may switch on ``s`` internally, e.g. with ``if_else``).  ``None`` disables batching for
     now (e.g. with sensor noise drawn in Python).  After a batch the engine reports the
     instants and states at which the law was evaluated (:meth:`record_batch`), in order.
+    :meth:`batch_horizon` may announce the next expected event, to shorten the batches that
+    would run past it.
     """
 
     def __call__(self, t: float, x: np.ndarray, mode: str) -> np.ndarray:  # pragma: no cover
@@ -124,6 +126,14 @@ class SwitchedController:
 
     def record_batch(self, t: np.ndarray, x: np.ndarray) -> None:
         """The law was evaluated at times ``t`` (k,) [s] on states ``x`` (k, nx), in order."""
+
+    def batch_horizon(self) -> float:
+        """Time [s] of the next event the controller expects (``inf``: none).
+
+        Only a hint for the batch length: until then batches end one step after it (the
+        part of a batch past an event is discarded); once it has passed, full batches.
+        """
+        return math.inf
 
 
 def zero_controller(nu: int) -> Controller:

@@ -286,6 +286,12 @@ class Simulator:
                         break
                     times.append(tn)
                 n_avail = len(times) - 1
+            if n_avail >= 2 and isinstance(controller, SwitchedController):
+                # stop batches a little after the next event the controller expects (the rest
+                # of a batch past an event is computed for nothing)
+                horizon = controller.batch_horizon()
+                if t < horizon < math.inf:
+                    n_avail = min(n_avail, math.ceil((horizon - t) / h_b - 1e-9) + 1)
             if n_avail >= 2:
                 K = _batch_size(n_avail, opts.batch)
                 fn, t_org = law
@@ -315,11 +321,12 @@ class Simulator:
                             np.array(times[:k_ok]),
                             np.vstack([x[None, :], Z[:k_ok - 1, :nx]]))
                     fill_inputs(U[0])
-                    for k in range(k_ok):
-                        ts.append(times[k + 1])
-                        xs.append(Z[k, :nx].copy())
-                        us.append(U[k + 1] if k + 1 < k_ok else None)
-                        ms.append(rt.mode.name)
+                    Zx = Z[:k_ok, :nx].copy()  # rows are views of this fresh array
+                    ts.extend(times[1:k_ok + 1])
+                    xs.extend(Zx)
+                    us.extend(U[1:k_ok])
+                    us.append(None)
+                    ms.extend([rt.mode.name] * k_ok)
                     x = Z[k_ok - 1, :nx].copy()
                     t = ts[-1]
                     g_prev = G1[k_ok - 1].copy()

@@ -26,6 +26,7 @@ compiled law, called once per step.
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 from dataclasses import dataclass
@@ -60,15 +61,25 @@ def _jit(fn: ca.Function, jit_dir: str | None) -> ca.Function:
     return ca.Function(f"jit_{fn.name()}", ins, fn(*ins), opts)
 
 
-def _table(rows: np.ndarray) -> tuple[ca.MX, int]:
-    """Constant (N, m) table stored so that row ``k`` is the non-zeros ``k m .. k m + m - 1``."""
+def _table(rows: np.ndarray, name: str) -> ca.Function:
+    """Row fetcher ``k -> rows[k]`` of a constant (N, m) table, ``k`` an integer-valued MX.
+
+    A CasADi linear interpolant on the grid ``0..N-1`` with exact (direct) index lookup,
+    evaluated at integers: it returns the row itself.  (An MX ``get_nz`` with a symbolic
+    index does the same but costs ~4 us per call in the MX virtual machine; the interpolant
+    ~0.2 us, and both compile.)
+    """
     rows = np.atleast_2d(np.asarray(rows, dtype=float))
-    return ca.MX(ca.DM(np.ascontiguousarray(rows.T))), rows.shape[1]
+    N = rows.shape[0]
+    if N == 1:  # an interpolant needs two grid points
+        rows = np.vstack([rows, rows])
+        N = 2
+    return ca.interpolant(name, "linear", [np.arange(N, dtype=float)], rows.ravel(),
+                          {"lookup_mode": ["exact"]})
 
 
-def _row(table: tuple[ca.MX, int], k: ca.MX) -> ca.MX:
-    T, m = table
-    return T.get_nz(False, k * m + ca.DM(np.arange(m)))
+def _row(table: ca.Function, k: ca.MX) -> ca.MX:
+    return table(k)
 
 
 def view_state_sx(ph: PhaseReference, x: ca.SX) -> tuple[ca.SX, ca.SX]:
@@ -146,13 +157,17 @@ def _phase_out(ph: PhaseReference, core: ca.Function, K: np.ndarray | None, s: c
                x: ca.MX, offset: float) -> ca.MX:
     """MX ``[u (6); info (INFO)]`` of one phase at phase time ``s``."""
     N = ph.n_grid
+    n2 = 2 * ph.n
     k = ca.fmin(ca.fmax(ca.floor(s / ph.dt + 1e-9), 0), N - 1)
     k1 = ca.fmin(k + 1, N - 1)
-    X, U, S = _table(ph.x), _table(ph.u), _table(ph.s[:, None])
-    Kt = _table(K.transpose(0, 2, 1).reshape(N, -1)) if K is not None else None
-    Kk = _row(Kt, k) if Kt is not None else ca.MX.zeros(6 * 2 * ph.n)
-    u, dxp, ur, sat, sg = core(s, x, _row(X, k), _row(X, k1), _row(U, k), _row(U, k1),
-                               _row(S, k), _row(S, k1), Kk)
+    ref = _table(np.hstack([ph.x, ph.u, ph.s[:, None]]), f"ref_{ph.name}")
+    a, b = _row(ref, k), _row(ref, k1)
+    if K is not None:
+        Kk = _row(_table(K.transpose(0, 2, 1).reshape(N, -1), f"gain_{ph.name}"), k)
+    else:
+        Kk = ca.MX.zeros(6 * n2)
+    u, dxp, ur, sat, sg = core(s, x, a[:n2], b[:n2], a[n2:n2 + 6], b[n2:n2 + 6], a[n2 + 6],
+                               b[n2 + 6], Kk)
     return ca.vertcat(u, offset, k, dxp, ur, sat, sg)
 
 
@@ -303,6 +318,13 @@ class CompiledTracker(SwitchedController):
             return None
         return self.laws.controllers[self.idx], self.t_switch
 
+    def batch_horizon(self) -> float:
+        """The end of the current phase on its clock (its reference lift-off or touchdown,
+        a little later than that: 1 ms); ``inf`` in the last phase or off-nominal."""
+        if self.t_switch is None or self._off or self.idx + 1 >= len(self.ref.phases):
+            return math.inf
+        return self.t_switch + self.ref.phases[self.idx].duration + 1e-3
+
     def record_batch(self, t: np.ndarray, x: np.ndarray) -> None:
         self._logs = None
         self._chunks.append(("batch", self.idx, self._off, self.t_switch, t, x))
@@ -382,11 +404,11 @@ def open_loop_law(reference: Reference) -> ca.Function:
     M = T.size
     t = ca.MX.sym("t")
     x = ca.MX.sym("x", 24)
-    tab_t, tab_u = _table(T[:, None]), _table(U)
+    tab = _table(np.hstack([U, T[:, None]]), "open_loop_table")
     # largest j with T[j] <= t (numpy's search), limited to an interval
     j = ca.fmin(ca.fmax(ca.sum1(ca.le(ca.DM(T), t)) - 1, 0), M - 2)
-    tj, tj1 = _row(tab_t, j), _row(tab_t, j + 1)
-    uj, uj1 = _row(tab_u, j), _row(tab_u, j + 1)
+    rj, rj1 = _row(tab, j), _row(tab, j + 1)
+    uj, uj1, tj, tj1 = rj[:6], rj1[:6], rj[6], rj1[6]
     ts, us = ca.SX.sym("t"), ca.SX.sym("u", 6 * 2 + 2)
     a, b = us[12], us[13]
     u0, u1 = us[:6], us[6:12]
