@@ -174,7 +174,8 @@ def run(args) -> int:
     print(f"catjump track {args.run_dir}: {args.controller} ({kind}), landed={m.landed}, "
           f"landing error={m.landing_error_m}, saturation={m.saturation_fraction:.3f}")
     print(f"simulated {m.t_reached:.4f} s in {m.wall_time_s * 1e3:.1f} ms: realtime factor "
-          f"x{m.realtime_factor:.1f} (build/compile {m.build_time_s:.1f} s, not counted)"
+          f"x{m.realtime_factor:.1f} (CPU time: x{m.cpu_realtime_factor:.1f}; build/compile "
+          f"{m.build_time_s:.1f} s, not counted)"
           + (f"; failed: {m.error}" if m.error else ""))
     if "success_rate" in report and args.runs > 1:
         print(f"success rate {report['success_rate']:.3f} over {args.runs} runs")

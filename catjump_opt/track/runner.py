@@ -70,6 +70,12 @@ class RunSettings:
         Python ``OpenLoopController`` / ``PhaseTracker`` (the reference implementation).
     batch : int
         Steps per simulator call with a compiled controller (``RunOptions.batch``).
+    warm_run : bool
+        Simulate the run once untimed before the timed one (with a fresh controller object
+        and disturbance; the result is identical), so the realtime factor measures the
+        simulation and not first-call costs (page faults of compiled code, lazily initialised
+        Functions of the impact maps, modes met off the reference).  Costs one more
+        simulation (a few ms compiled).
     """
 
     control_dt: float = 1e-3
@@ -81,6 +87,7 @@ class RunSettings:
     jit: bool = False
     compiled: bool = True
     batch: int = 100
+    warm_run: bool = True
 
     def __post_init__(self) -> None:
         for k in ("control_dt", "max_step", "penetration_tol"):
@@ -117,6 +124,8 @@ class RunMetrics:
     build_time_s: float = 0.0
     compiled: bool = False
     t_reached: float = 0.0
+    cpu_time_s: float = 0.0
+    cpu_realtime_factor: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -223,6 +232,8 @@ def run_tracking(reference: Reference, controller: str, plant: PlantSpec,
         the wall time of the simulation itself; the one-off construction (steppers, JIT,
         compiled laws and their batch Functions for the reference's modes) is
         ``metrics.build_time_s``.  A failed run's factor uses the time it reached.
+        ``cpu_realtime_factor`` is the same with this process's CPU time (it does not grow
+        when other jobs share the cores).
     """
     if controller not in CONTROLLERS:
         raise ConfigError("controller", f"expected one of {CONTROLLERS}, got {controller!r}")
@@ -232,29 +243,41 @@ def run_tracking(reference: Reference, controller: str, plant: PlantSpec,
     build0 = time.perf_counter()
     hy, sim = simulator or make_simulator(reference, plant, settings)
     ctrl = make_controller(reference, controller, plant, policy, settings, laws)
+    ctrl_laws = getattr(ctrl, "laws", None) if laws is None else laws
+    if ctrl_laws is None and hasattr(ctrl, "law"):
+        ctrl_laws = ctrl.law
     for ph in reference.phases:
         sim.runtime(ph.label)
     if settings.compiled:
         from catjump_opt.track.compiled import warm_up
 
         warm_up(sim, ctrl, reference, settings.batch)
-    build = time.perf_counter() - build0
     t_end = reference.t_end + settings.t_extra
+    options = RunOptions(max_step=settings.max_step, batch=settings.batch)
+    schedule = ControlSchedule.continuous(settings.control_dt)
+    if settings.warm_run:
+        try:
+            sim.run(reference.x0, reference.phases[0].label, (0.0, t_end),
+                    make_controller(reference, controller, plant, policy, settings, ctrl_laws),
+                    schedule, plant.disturbance_signal(t_end + 1.0), options=options)
+        except SimulationError:
+            pass
+    build = time.perf_counter() - build0
     dist = plant.disturbance_signal(t_end + 1.0)
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     error = None
     res = None
     try:
-        res = sim.run(reference.x0, reference.phases[0].label, (0.0, t_end), ctrl,
-                      ControlSchedule.continuous(settings.control_dt), dist,
-                      options=RunOptions(max_step=settings.max_step, batch=settings.batch))
+        res = sim.run(reference.x0, reference.phases[0].label, (0.0, t_end), ctrl, schedule,
+                      dist, options=options)
     except SimulationError as e:
         error = str(e)
-    wall = time.perf_counter() - wall0
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     metrics = evaluate(reference, controller, plant, res, ctrl, wall, error,
                        penetration_tol=settings.penetration_tol,
                        judge_margin=settings.judge_margin)
-    metrics = replace(metrics, build_time_s=build, compiled=settings.compiled)
+    metrics = replace(metrics, build_time_s=build, compiled=settings.compiled, cpu_time_s=cpu,
+                      cpu_realtime_factor=metrics.t_reached / cpu if cpu > 0 else 0.0)
     return TrackRun(metrics, res, ctrl, hy)
 
 
