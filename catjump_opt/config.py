@@ -303,6 +303,7 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
 
     init = _table(cfg, "initial", "initial")
     _keys(init, {"posture", "rear_toe_x", "direction", "joints", "release_accel",
+                 "release_phase_accel",
                  "min_normal_force", "max_start_accel"}, "initial")
     posture = init.get("posture", "manipulability")
     if posture not in ("manipulability", "joints"):
@@ -356,6 +357,8 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
                  "joints": joints,
                  "release_accel": _number(init.get("release_accel", 2.0),
                                           "initial.release_accel", nonneg=True),
+                 "release_phase_accel": _number(init.get("release_phase_accel", 0.0),
+                                                "initial.release_phase_accel", nonneg=True),
                  "min_normal_force": _number(init.get("min_normal_force", 0.1),
                                              "initial.min_normal_force", nonneg=True),
                  "max_start_accel": _number(init.get("max_start_accel", 100.0),

@@ -153,7 +153,9 @@ def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig) -> tuple[PathConst
 def released_toe_rising(pm: PhaseModel, cfg: ProblemConfig, toe: str) -> PathConstraint:
     """The toe released at ``t = 0`` accelerates away from the floor all along the first phase.
 
-    ``d²/dt² y_toe >= initial.release_accel`` [m/s²] at every collocation point, so the toe
+    ``d²/dt² y_toe >= initial.release_phase_accel`` [m/s²] at every collocation point (off
+    by default: it made the Radau(2) torque-state jump take 542 instead of 168 iterations and
+    did not make it trackable, see README), so the toe
     is at least ``a t² / 2`` above the floor: without it the optimiser lets the released toe
     graze the floor (clearance ``>= 0`` active, or stalled a fraction of a millimetre above
     it), where any tracking error puts it back on the floor.
@@ -170,7 +172,7 @@ def released_toe_rising(pm: PhaseModel, cfg: ProblemConfig, toe: str) -> PathCon
     vy = ca.jtimes(y, q, dq)
     ay = ca.jtimes(vy, q, dq) + ca.jtimes(vy, dq, z)
     return PathConstraint("release_accel", ca.Function(f"rise_{pm.name}", [x, u, z, p], [ay]),
-                          cfg.initial.get("release_accel", 2.0), np.inf)
+                          cfg.initial.get("release_phase_accel", 0.0), np.inf)
 
 
 def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,

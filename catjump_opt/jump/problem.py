@@ -136,7 +136,8 @@ def build_jump_problem(cfg: ProblemConfig) -> JumpProblem:
             x0_bounds = (np.concatenate([x0, np.full(nt, -cfg.tau_max)]),
                          np.concatenate([x0, np.full(nt, cfg.tau_max)]))
         released = None
-        if i == 0 and not pm.config.is_flight and n_torque_states(cfg):
+        if (i == 0 and not pm.config.is_flight
+                and cfg.initial.get("release_phase_accel", 0.0) > 0):
             released = "F" if pm.view.pinned == "R" else "R"
         spec_i = build_phase(pm, cfg, last=i == len(models) - 1, p_bounds=p_bounds,
                              x0_bounds=x0_bounds, released=released)

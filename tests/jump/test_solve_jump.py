@@ -164,9 +164,18 @@ def test_failed_solve_writes_files_marked_failed(tmp_path, capsys):
     assert "FAILED" in captured.err
 
 
-def test_torque_rate_option_makes_the_reference_consistent_between_knots(tmp_path):
-    """With torques as states (problem.torque_rate_weight > 0) the push force stays >= 0 on
-    interpolated rows too (the default transcription only guarantees it at the knots)."""
+def test_torque_rate_option_starts_consistently_from_the_crouch(tmp_path):
+    """With torques as states (problem.torque_rate_weight > 0) the start is consistent: at
+    t = 0 the hind toe presses on the floor with at least initial.min_normal_force m g and the
+    released fore toe accelerates upward at >= initial.release_accel — checked on the exported
+    first row with the redundant model (not the pinned view the constraint was built in).
+
+    (An earlier version asserted a push force >= 0 on every interpolated row; that held at one
+    local optimum only and is not a property of the formulation.)"""
+    import casadi as ca
+
+    from catjump_opt.model.robot import POINT_NAMES, Q_NAMES, build_robot_model
+
     text = (ROOT / "problems/wall_roof_jump.toml").read_text().replace(
         'objective = "effort"', 'objective = "effort"\ntorque_rate_weight = 1e-4')
     cfg = tmp_path / "smooth.toml"
@@ -175,5 +184,15 @@ def test_torque_rate_option_makes_the_reference_consistent_between_knots(tmp_pat
     assert main(["solve", str(cfg), "--out", str(out), "--quiet", "--no-plots"]) == 0
     assert check_run(out).passed
     tab = read_trajectory_csv(out / "trajectory.csv")
-    push = np.array([p == "push" for p in tab.phase])
-    assert tab["f_R_y"][push].min() > -1e-6
+    assert tab["t"][0] == 0.0
+    weight = 9.81 * 2 * (0.15 + 0.15 + 0.195 + 0.32)
+    assert tab["f_R_y"][0] >= 0.1 * weight - 1e-6
+    q = tab.matrix(Q_NAMES)[0]
+    dq = tab.matrix(tuple(f"d_{n}" for n in Q_NAMES))[0]
+    ddq = tab.matrix(tuple(f"dd_{n}" for n in Q_NAMES))[0]
+    assert np.abs(dq).max() < 1e-9
+    model = build_robot_model()
+    qs = ca.SX.sym("q", 12)
+    k = POINT_NAMES.index("F_toe")
+    jac = np.array(ca.Function("j", [qs], [ca.jacobian(model.points(qs)[1, k], qs)])(q))
+    assert float((jac @ ddq).item()) >= 2.0 - 1e-6
