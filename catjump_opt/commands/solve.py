@@ -15,6 +15,11 @@ def register(sub) -> None:
     p.add_argument("--warm-start", metavar="RUN_DIR", help="start from a previous run's solution")
     p.add_argument("--no-plots", action="store_true", help="skip summary.png")
     p.add_argument("--quiet", action="store_true", help="no per-iteration progress")
+    p.add_argument("--refine", type=float, metavar="TOL", default=None,
+                   help="then refine the meshes until every interval's re-integration defect "
+                        "is below TOL [rad, m] (jump.refine; writes refinement.json)")
+    p.add_argument("--refine-rounds", type=int, default=3, metavar="N",
+                   help="re-solves of --refine (default 3)")
     p.set_defaults(func=run)
 
 
@@ -29,7 +34,20 @@ def run(args) -> int:
     print(f"catjump solve {args.config}: {len(cfg.phases)} phases "
           f"({' -> '.join(p.contact for p in cfg.phases)}), {cfg.transcription}")
     sol = solve_jump(cfg, warm_start=warm, progress=progress)
+    refined = None
+    if args.refine is not None:
+        from catjump_opt.jump.refine import refine_jump
+
+        refined = refine_jump(cfg, tol=args.refine, max_rounds=args.refine_rounds, first=sol,
+                              progress=progress)
+        sol = refined.solution
     out = write_run(sol, Path(args.out), plots=not args.no_plots)
+    if refined is not None:
+        from catjump_opt.io import write_json
+
+        write_json(out / "refinement.json", refined.to_dict())
+        print(f"refinement: {'converged' if refined.converged else 'NOT converged'} "
+              f"(tolerance {args.refine:g}); wrote refinement.json")
     r = sol.result
     v = r.max_violation
     print(f"status: {r.status}  success: {r.success}")

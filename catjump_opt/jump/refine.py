@@ -65,6 +65,14 @@ class RefineResult:
 
     tol: float = 1e-3
 
+    def to_dict(self) -> dict:
+        """Tolerance, convergence, rounds and the final per-interval defects (JSON-ready)."""
+        return {"tolerance": self.tol, "converged": self.converged,
+                "rounds": [r.to_dict() for r in self.rounds],
+                "intervals": {p.name: p.intervals for p in self.config.phases},
+                "mesh": {p.name: list(p.mesh) if p.mesh else None for p in self.config.phases},
+                "defects": {k: e.to_dict() for k, e in self.errors.items()}}
+
     @property
     def converged(self) -> bool:
         """The last solve succeeded and every interval is within ``tol``."""
