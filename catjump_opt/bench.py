@@ -631,11 +631,11 @@ def _ipopt_rows(s: SolveFigures) -> list[str]:
         else float("nan")
     return [
         _row("Ipopt CPU per iteration [ms]", f"{1e3 * s.ipopt_cpu_s / it:.2f}"),
-        _row("  linear solver CPU per iteration [ms]",
+        _row("  linear solver CPU/iter [ms]",
              f"{1e3 * s.linear_solver_cpu_s / it:.2f} ({lin_share:.0f} % of Ipopt CPU)"),
-        _row("  factorizations per iteration", f"{s.factorizations_per_iteration:.2f}"),
+        _row("  KKT factorizations/iter", f"{s.factorizations_per_iteration:.2f}"),
         _row("  CPU per factorization [ms]", f"{s.ms_per_factorization:.2f}"),
-        _row("  back-solves per iteration [ms]", f"{1e3 * s.backsolve_cpu_s / it:.2f}"),
+        _row("  back-solves CPU/iter [ms]", f"{1e3 * s.backsolve_cpu_s / it:.2f}"),
     ]
 
 

@@ -49,9 +49,9 @@ def test_bench_command_prints_every_field(tmp_path, capsys):
                   "Ipopt iterations", "solve wall time [s]",
                   "time per iteration [ms]", "function evaluation [s]", "Ipopt internals [s]",
                   "eval f ", "eval g ", "eval grad_f", "eval jac_g", "eval hess_l",
-                  "Ipopt CPU per iteration [ms]", "linear solver CPU per iteration [ms]",
-                  "factorizations per iteration", "CPU per factorization [ms]",
-                  "back-solves per iteration [ms]", "compiled derivatives (codegen)",
+                  "Ipopt CPU per iteration [ms]", "linear solver CPU/iter [ms]",
+                  "KKT factorizations/iter", "CPU per factorization [ms]",
+                  "back-solves CPU/iter [ms]", "compiled derivatives (codegen)",
                   "max constraint violation", "peak memory [MB]",
                   "warm re-solve (roof +0.02 m)", "mesh refinement", "baseline (Opti",
                   "baseline / cold total time", "baseline / cold CPU time"):
