@@ -59,6 +59,9 @@ class PhaseConfig:
         Number of collocation intervals.
     mesh : tuple of float or None
         Relative interval lengths (normalised by the engine); ``None`` is uniform.
+    torque_rate_max : float or None
+        This phase's torque-rate bound [N·m/s] (overrides ``limits.torque_rate_max``; needs
+        torques as states).
     """
 
     name: str
@@ -66,6 +69,7 @@ class PhaseConfig:
     duration: tuple[float, float]
     intervals: int
     mesh: tuple[float, ...] | None = None
+    torque_rate_max: float | None = None
 
     @property
     def is_flight(self) -> bool:
@@ -177,7 +181,7 @@ def _phase(entry: Any, i: int) -> PhaseConfig:
     path = f"phases[{i}]"
     if not isinstance(entry, dict):
         raise ConfigError(path, "expected a table")
-    _keys(entry, {"name", "contact", "duration", "intervals", "mesh"}, path)
+    _keys(entry, {"name", "contact", "duration", "intervals", "mesh", "torque_rate_max"}, path)
     name = entry.get("name")
     if not isinstance(name, str) or not name.isidentifier():
         raise ConfigError(f"{path}.name", f"expected an identifier-like string, got {name!r}")
@@ -214,7 +218,11 @@ def _phase(entry: Any, i: int) -> PhaseConfig:
                               f"expected a list of {n} relative interval lengths (one per "
                               f"interval), got {mesh!r}")
         mesh = tuple(_number(v, f"{path}.mesh[{j}]", positive=True) for j, v in enumerate(mesh))
-    return PhaseConfig(name=name, contact=contact, duration=(lo, hi), intervals=n, mesh=mesh)
+    rate = entry.get("torque_rate_max")
+    if rate is not None:
+        rate = _number(rate, f"{path}.torque_rate_max", positive=True)
+    return PhaseConfig(name=name, contact=contact, duration=(lo, hi), intervals=n, mesh=mesh,
+                       torque_rate_max=rate)
 
 
 def check_sequence(phases: tuple[PhaseConfig, ...]) -> None:
@@ -338,6 +346,11 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     phases = tuple(_phase(e, i) for i, e in enumerate(raw_phases))
     check_sequence(phases)
     for i, p in enumerate(phases):
+        if p.torque_rate_max is not None and _number(
+                prob.get("torque_rate_weight", 0.0), "problem.torque_rate_weight",
+                nonneg=True) == 0:
+            raise ConfigError(f"phases[{i}].torque_rate_max",
+                              "needs the torques as states: set problem.torque_rate_weight > 0")
         if p.surface == "roof" and p.toe == "R":
             raise ConfigError(f"phases[{i}].contact", "landing on the roof is with the fore toe F")
 

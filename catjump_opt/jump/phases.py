@@ -207,6 +207,8 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
     xdot = ca.vertcat(dq, z, u) if nt else ca.vertcat(dq, z)
     dynamics = ca.Function(f"dyn_{pm.name}", [x, u, z, p], [xdot])
     x_scale, u_scale, z_scale = _scales(pm, cfg)
+    rate_max = (pm.config.torque_rate_max if pm.config.torque_rate_max is not None
+                else cfg.torque_rate_max)
     path = [PathConstraint(
         "equations_of_motion",
         ca.Function(f"eom_{pm.name}", [x, u, z, p], [residual]),
@@ -265,7 +267,7 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
         mesh=pm.config.mesh,
         duration=pm.config.duration,
         x_bounds=state_bounds(pm, cfg),
-        u_bounds=(np.full(6, -cfg.torque_rate_max), np.full(6, cfg.torque_rate_max)) if nt
+        u_bounds=(np.full(6, -rate_max), np.full(6, rate_max)) if nt
         else (np.full(6, -cfg.tau_max), np.full(6, cfg.tau_max)),
         p_bounds=p_bounds,
         path=tuple(path),

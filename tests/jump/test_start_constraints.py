@@ -98,6 +98,8 @@ def test_no_start_constraints_without_torque_states():
     (("problem", "normal_force_margin"), -0.1, "problem.normal_force_margin"),
     (("limits", "torque_rate_max"), 100.0, "limits.torque_rate_max"),  # needs torque states
     (("phases", 0, "mesh"), [1.0, 2.0], r"phases\[0\].mesh"),
+    (("phases", 1, "torque_rate_max"), 50.0, r"phases\[1\].torque_rate_max"),
+    (("phases", 1, "torque_rate_max"), -5.0, r"phases\[1\].torque_rate_max"),
     (("phases", 0, "mesh"), [1.0] * 11 + [-1.0], r"phases\[0\].mesh\[11\]"),
 ])
 def test_bad_values_are_named(key, value, match):
@@ -108,3 +110,16 @@ def test_bad_values_are_named(key, value, match):
     t[key[-1]] = value
     with pytest.raises(ConfigError, match=match):
         parse_config(raw)
+
+
+def test_torque_rate_bounds_per_phase():
+    raw = _raw(torque_rate_weight=1e-4)
+    raw["limits"]["torque_rate_max"] = 400.0
+    raw["phases"][0]["torque_rate_max"] = 100.0
+    raw["phases"][0]["mesh"] = [1.0] * 11 + [2.0]
+    jp = build_jump_problem(parse_config(raw))
+    push, flight = jp.spec.phases[0], jp.spec.phases[1]
+    np.testing.assert_array_equal(push.u_bounds[1], np.full(6, 100.0))
+    np.testing.assert_array_equal(flight.u_bounds[0], np.full(6, -400.0))
+    f = push.mesh_fractions()
+    assert f[-1] == pytest.approx(2 * f[0]) and f.sum() == pytest.approx(1.0)
