@@ -293,27 +293,31 @@ class Simulator:
                 if t < horizon < math.inf:
                     n_avail = min(n_avail, math.ceil((horizon - t) / h_b - 1e-9) + 1)
             if n_avail >= 2:
+                # K periods are integrated, the first n_use are candidates (the rest, past the
+                # final time, a disturbance switch or the horizon, are discarded)
                 K = _batch_size(n_avail, opts.batch)
+                n_use = min(n_avail, K)
                 fn, t_org = law
                 if schedule.kind == "zoh":
-                    times = [t0 + (k_tick + k) * period for k in range(K + 1)]
-                    d_at = [t + k * period for k in range(K)]
+                    times = [t0 + (k_tick + k) * period for k in range(n_use + 1)]
+                    d_at = [t + k * period for k in range(n_use)]
                 else:
-                    d_at = times[:K]
-                D = (np.array([disturbance(tk) for tk in d_at]).T
-                     if disturbed else np.zeros((nu, K)))
+                    d_at = times[:n_use]
+                D = np.zeros((nu, K))
+                if disturbed:
+                    D[:, :n_use] = np.array([disturbance(tk) for tk in d_at]).T
                 ng = rt.stepper.n_guards
                 try:
                     Z, U, G0, G1 = rt.stepper.batch(fn.dense, K)(
                         np.r_[x, t - t_org], h_b, D.ravel(order="F"))
-                    Z, U = Z.reshape(K, nx + 1), U.reshape(K, nu)
-                    G0, G1 = G0.reshape(K, ng), G1.reshape(K, ng)
+                    Z, U = Z.reshape(K, nx + 1)[:n_use], U.reshape(K, nu)[:n_use]
+                    G0, G1 = G0.reshape(K, ng)[:n_use], G1.reshape(K, ng)[:n_use]
                     k_ok = scan_batch(Z, G0, G1, g_prev, armed, rt.directions,
                                        opts.max_state_norm, opts.guard_zero_tol)
                 except RuntimeError:  # redo period by period, which reports t and mode
                     k_ok = 0
                 n_calls += 1
-                if k_ok < K:
+                if k_ok < n_use:
                     no_batch_at = times[k_ok]  # redo that period singly
                 if k_ok > 0:
                     if isinstance(controller, SwitchedController):
@@ -528,11 +532,14 @@ def _batch_law(controller) -> tuple[CompiledController, float] | None:
 
 
 def _batch_size(n_avail: int, batch: int) -> int:
-    """``batch`` periods, or the largest power of two available (few distinct batch sizes,
-    so the compiled batch Functions are reused)."""
+    """Length of the batch Function for ``n_avail`` usable periods: ``batch``, or the
+    smallest power of two >= ``n_avail`` below it.  Few distinct lengths (their compiled batch
+    Functions are reused) and one call per stretch; the periods past ``n_avail`` are
+    discarded (one call costs more than the few periods it wastes)."""
     if n_avail >= batch:
         return batch
-    return 1 << (int(n_avail).bit_length() - 1)
+    k = 1 << (int(n_avail - 1).bit_length())
+    return k if k < batch else batch
 
 
 def simulate(system: HybridSystem, x0: np.ndarray, mode: str, t_span: tuple[float, float],
