@@ -396,9 +396,11 @@ class CompiledTracker(SwitchedController):
         return out
 
 
-def open_loop_law(reference: Reference) -> ca.Function:
+def open_loop_law(reference: Reference, jit: bool = False,
+                  jit_dir: str | None = None) -> ca.Function:
     """``(t, x) -> (u (6), saturated (1))``: ``numpy.interp`` of the reference torques by the
-    clock over all phases (duplicate boundary times included), clipped at ``±tau_max``."""
+    clock over all phases (duplicate boundary times included), clipped at ``±tau_max``;
+    ``jit=True`` compiles it with gcc."""
     T = np.concatenate([p.t_start + p.s for p in reference.phases])
     U = np.vstack([p.u for p in reference.phases])
     M = T.size
@@ -421,7 +423,8 @@ def open_loop_law(reference: Reference) -> ca.Function:
     core = ca.Function("open_loop_core", [ts, us],
                        [ca.fmin(ca.fmax(val, -tau), tau), sat], {"cse": True})
     u, sat = core(t, ca.vertcat(uj, uj1, tj, tj1))
-    return ca.Function("open_loop", [t, x], [u, sat])
+    law = ca.Function("open_loop", [t, x], [u, sat])
+    return _jit_mx(law, jit_dir) if jit else law
 
 
 class CompiledOpenLoop(SwitchedController):

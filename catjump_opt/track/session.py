@@ -57,7 +57,7 @@ class TrackSession:
             if reference is not None:
                 return open_loop_law(reference)
             if "open-loop" not in self._laws:
-                self._laws["open-loop"] = open_loop_law(self.reference)
+                self._laws["open-loop"] = open_loop_law(self.reference, s.jit)
             return self._laws["open-loop"]
         policy = None if controller == "feedforward" else self.policy
         key = "feedforward" if policy is None else "tvlqr"
