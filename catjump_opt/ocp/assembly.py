@@ -22,23 +22,23 @@ The result is three Functions with the signatures ``nlpsol``'s Ipopt plugin expe
 
 C code generation (``codegen``)
 -------------------------------
-The per-interval ``jac``/``hess``/``grad`` Functions of a phase can be generated as C,
-compiled to a shared library and loaded with ``casadi.external`` (3-4x faster than CasADi's
-SX virtual machine).  The libraries are cached on disk in :func:`cache_dir`
+The per-interval ``jac``/``hess``/``grad`` Functions of a phase (and those of the rest block,
+when it is SX) can be generated as C, compiled to a shared library and loaded with
+``casadi.external`` (about 3x faster than CasADi's SX virtual machine, bit-identical results
+in every check).  The libraries are cached on disk in :func:`cache_dir`
 (``$CATJUMP_CACHE_DIR``, else ``$XDG_CACHE_HOME/catjump_opt``, else ``~/.cache/catjump_opt``),
-one per phase, named by the SHA-256 of the generated C source, the compiler and its flags:
-phases with the same equations share one library, a changed equation is a new file.
+one per phase, named by the SHA-256 of the generated C source, the compiler, its flags,
+CasADi's version and the platform: phases with the same equations share one library, a
+changed equation is a new file.  A small index (``index/<fingerprint>``: a SHA-256 of the
+serialized interval Function, its scales, the objective scale, the same versions and this
+module's differentiation code, holding the source key) lets a lookup skip generating the
+source.
 
 * ``"off"``: never.
-A small index (``index/<fingerprint>``: a SHA-256 of the serialized interval Function, its
-scales, the objective scale, CasADi's version, compiler, flags and this module's
-differentiation code, holding the source key) lets a lookup skip generating the source.
-
-* ``"off"``: never.
-* ``"auto"`` (default, or ``$CATJUMP_CODEGEN``): use a compiled library for the phases the
+* ``"auto"`` (default, or ``$CATJUMP_CODEGEN``): use a compiled library for the blocks the
   cache already holds (a warm cache); never compile, never write.  A lookup costs a few
   milliseconds.
-* ``"on"``: generate and compile what is missing (``cc -O0``, 5-6 s per stance phase of the
+* ``"on"``: generate and compile what is missing (``cc -O0``, 5-10 s per stance phase of the
   robot, libraries compiled in parallel), record it, load.  Without a C compiler:
   ``CatjumpError``.
 """
@@ -48,8 +48,10 @@ from __future__ import annotations
 import hashlib
 import inspect
 import os
+import platform
 import shutil
 import subprocess
+import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -237,9 +239,16 @@ def _source(loc: _Local) -> str:
     return cg.dump()
 
 
+def _platform() -> str:
+    """Machine and OS: a library built elsewhere (a shared home directory) is another key."""
+    return f"{sys.platform}-{platform.machine()}"
+
+
 def _key(source: str, cc: str) -> str:
+    """SHA-256 of the C source, compiler, flags, CasADi version and platform."""
     h = hashlib.sha256()
-    for part in (source, os.path.basename(cc), " ".join(CC_FLAGS), ca.__version__):
+    for part in (source, os.path.basename(cc), " ".join(CC_FLAGS), ca.__version__,
+                 _platform()):
         h.update(part.encode())
         h.update(b"\0")
     return h.hexdigest()
@@ -297,7 +306,8 @@ def _fingerprint(parts: list[str], cc: str) -> str:
                                                       _source, _renamed))
     except (OSError, TypeError):  # pragma: no cover - no source files: no index hits
         code = f"{os.getpid()}-{id(h)}"
-    for part in (*parts, ca.__version__, os.path.basename(cc), " ".join(CC_FLAGS), code):
+    for part in (*parts, ca.__version__, os.path.basename(cc), " ".join(CC_FLAGS), _platform(),
+                 code):
         h.update(part.encode())
         h.update(b"\0")
     return h.hexdigest()
