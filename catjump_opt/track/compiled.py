@@ -6,7 +6,7 @@ Functions, so the simulator integrates whole batches of steps per call.
   saturation, event-driven phase switching).  Per phase one Function ``(s, x) -> (u, info)``
   of the phase time ``s`` and the redundant simulator state ``x`` (24): the redundant -> view
   map, the grid lookup (index ``k = floor(s / dt + 1e-9)`` and linear interpolation of the
-  reference, gain ``K[k]``; the tables are constants read with a symbolic index), the law,
+  reference, gain ``K[k]``; table rows fetched by exact-lookup interpolants), the law,
   the least-norm safeguard (the normal force is affine in ``tau``; same Newton-law formula as
   :class:`~catjump_opt.track.controller.NormalForce`, with a symbolic Cholesky solve) and the
   saturation.  A stance followed by a flight carries the flight's law for ``s > duration``
@@ -50,15 +50,30 @@ NDX = 18
 INFO = 2 + NDX + 6 + 2
 
 
-def _jit(fn: ca.Function, jit_dir: str | None) -> ca.Function:
-    """``fn`` rebuilt JIT-compiled (gcc through CasADi's ``shell`` compiler, temp folder)."""
-    build = tempfile.mkdtemp(prefix=f"catjump_law_{fn.name()}_", dir=jit_dir)
-    opts = {"cse": True, "jit": True, "compiler": "shell", "jit_temp_suffix": True,
-            "jit_cleanup": True, "jit_name": "jit_law",
+def _jit_options(build: str) -> dict:
+    return {"jit": True, "compiler": "shell", "jit_temp_suffix": True, "jit_cleanup": True,
+            "jit_name": "jit_law",
             "jit_options": {"flags": ["-O2"], "verbose": False,
                             "directory": os.path.join(build, "")}}
-    ins = [ca.SX.sym(f"i{k}", fn.sparsity_in(k)) for k in range(fn.n_in())]
-    return ca.Function(f"jit_{fn.name()}", ins, fn(*ins), opts)
+
+
+def _compiled(fn: ca.Function, sym, jit_dir: str | None, opts: dict) -> ca.Function:
+    """``fn`` rebuilt with gcc JIT (CasADi ``shell`` compiler).  The generated files get unique
+    names (``jit_temp_suffix``) in ``jit_dir`` or the system temporary folder, never the working
+    directory, and CasADi removes them when the Function is released."""
+    build = jit_dir if jit_dir is not None else tempfile.gettempdir()
+    ins = [sym(f"i{k}", fn.sparsity_in(k)) for k in range(fn.n_in())]
+    return ca.Function(f"jit_{fn.name()}", ins, fn.call(ins), {**opts, **_jit_options(build)})
+
+
+def _jit(fn: ca.Function, jit_dir: str | None) -> ca.Function:
+    """An SX Function rebuilt JIT-compiled."""
+    return _compiled(fn, ca.SX.sym, jit_dir, {"cse": True})
+
+
+def _jit_mx(fn: ca.Function, jit_dir: str | None) -> ca.Function:
+    """An MX Function rebuilt JIT-compiled as a whole (constants become C arrays)."""
+    return _compiled(fn, ca.MX.sym, jit_dir, {})
 
 
 def _table(rows: np.ndarray, name: str) -> ca.Function:
@@ -247,17 +262,6 @@ def build_tracker_laws(reference: Reference, policy: TVLQRPolicy | None,
         laws.append(law)
     return TrackerLaws(tuple(laws), tuple(CompiledController(f) for f in laws),
                        tuple(FastCall(f) for f in laws), cores)
-
-
-def _jit_mx(fn: ca.Function, jit_dir: str | None) -> ca.Function:
-    """An MX Function rebuilt JIT-compiled as a whole (constants become C arrays)."""
-    build = tempfile.mkdtemp(prefix=f"catjump_law_{fn.name()}_", dir=jit_dir)
-    opts = {"jit": True, "compiler": "shell", "jit_temp_suffix": True, "jit_cleanup": True,
-            "jit_name": "jit_law",
-            "jit_options": {"flags": ["-O2"], "verbose": False,
-                            "directory": os.path.join(build, "")}}
-    ins = [ca.MX.sym(f"i{k}", fn.sparsity_in(k)) for k in range(fn.n_in())]
-    return ca.Function(f"jit_{fn.name()}", ins, fn(*ins), opts)
 
 
 class CompiledTracker(SwitchedController):
