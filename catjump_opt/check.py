@@ -20,8 +20,9 @@ formulation.  At every knot row (``knot = 1``) it verifies:
   linear momentum jumps by exactly the exported impulse [N·s].
 
 Between the knots it re-integrates the motion (``resolution``): from each knot row to the
-next one of the same phase, RK4 (20 steps) of the redundant KKT dynamics of the row's contact
-mode under the exported torques (linear between rows), compared with the next knot's
+next one of the same phase, RK4 (at least 20 steps, at most 0.25 ms each) of the redundant
+KKT dynamics of the row's contact mode under the exported torques (linear between rows),
+compared with the next knot's
 positions [rad, m].  The collocation enforces nothing between its points, so this is the
 measure of whether the motion is resolved by the mesh — and of whether a tracker can follow
 it.  It is reported with an infinite tolerance by default (coarse meshes of this robot give
@@ -75,7 +76,8 @@ class CheckItem:
 
     @property
     def passed(self) -> bool:
-        return bool(np.isfinite(self.worst) and self.worst <= self.tolerance)
+        # NaN never passes; an infinite worst value passes only a report-only (inf) tolerance
+        return bool(not np.isnan(self.worst) and self.worst <= self.tolerance)
 
 
 @dataclass
@@ -229,6 +231,10 @@ def _rk4_step(model, mode: ContactMode):
     return ca.Function("rk4", [x, t0, t1, h], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
 
 
+#: Largest RK4 step of the resolution check [s]: the light links' ~1 ms time constants.
+MAX_RK4_STEP = 2.5e-4
+
+
 def _check_resolution(table: TrajectoryTable, model, item: CheckItem, substeps: int = 20
                       ) -> None:
     Q = table.matrix(Q_NAMES)
@@ -246,13 +252,15 @@ def _check_resolution(table: TrajectoryTable, model, item: CheckItem, substeps: 
                 continue
             mode = ContactMode(F=table.contact_F[i] or None, R=table.contact_R[i] or None)
             step = steps.setdefault(mode.label, _rk4_step(model, mode))
-            ts = np.linspace(t[i], t[j], substeps + 1)
+            m = max(substeps, int(np.ceil((t[j] - t[i]) / MAX_RK4_STEP)))
+            ts = np.linspace(t[i], t[j], m + 1)
             taus = np.column_stack([np.interp(ts, t[rows], TAU[rows, k]) for k in range(6)])
             x = np.concatenate([Q[i], DQ[i]])
-            h = (t[j] - t[i]) / substeps
-            for k in range(substeps):
+            h = (t[j] - t[i]) / m
+            for k in range(m):
                 x = np.array(step(x, taus[k], taus[k + 1], h)).ravel()
-            item.update(float(np.abs(x[:12] - Q[j]).max()),
+            d = float(np.abs(x[:12] - Q[j]).max())
+            item.update(d if np.isfinite(d) else np.inf,  # a blow-up: as unresolved as it gets
                         f"phase {name}, t = {t[i]:.4f} -> {t[j]:.4f} s")
 
 
