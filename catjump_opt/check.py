@@ -215,20 +215,11 @@ def _rk4_step(model, mode: ContactMode):
     import casadi as ca
 
     from catjump_opt.model.dynamics import build_forward_dynamics
+    from catjump_opt.rk4 import linear_input_rk4
 
     fd = build_forward_dynamics(model, mode)
-    x = ca.MX.sym("x", 24)
-    t0, t1, h = ca.MX.sym("tau0", 6), ca.MX.sym("tau1", 6), ca.MX.sym("h")
-
-    def f(xx, tau):
-        return ca.vertcat(xx[12:], fd(xx[:12], xx[12:], tau)[0])
-
-    tm = 0.5 * (t0 + t1)
-    k1 = f(x, t0)
-    k2 = f(x + 0.5 * h * k1, tm)
-    k3 = f(x + 0.5 * h * k2, tm)
-    k4 = f(x + h * k3, t1)
-    return ca.Function("rk4", [x, t0, t1, h], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    return linear_input_rk4(lambda x, tau: ca.vertcat(x[12:], fd(x[:12], x[12:], tau)[0]),
+                            24, 6)
 
 
 #: Largest RK4 step of the resolution check [s]: the light links' ~1 ms time constants.

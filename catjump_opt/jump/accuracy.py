@@ -25,6 +25,7 @@ import numpy as np
 
 from catjump_opt.jump.phases import n_torque_states
 from catjump_opt.jump.problem import JumpProblem
+from catjump_opt.rk4 import linear_input_rk4
 
 
 @dataclass(frozen=True)
@@ -58,20 +59,8 @@ class IntervalErrors:
 
 def _rk4_step(fd: ca.Function, n: int, p: np.ndarray) -> ca.Function:
     """One RK4 step of ``[q, dq]' = [dq, fd(q, dq, tau)]`` with tau linear over the step."""
-    x = ca.MX.sym("x", 2 * n)
-    t0 = ca.MX.sym("tau0", 6)
-    t1 = ca.MX.sym("tau1", 6)
-    h = ca.MX.sym("h")
-
-    def f(xx, tau):
-        return ca.vertcat(xx[n:], fd(xx[:n], xx[n:], tau, p)[0])
-
-    tm = 0.5 * (t0 + t1)
-    k1 = f(x, t0)
-    k2 = f(x + 0.5 * h * k1, tm)
-    k3 = f(x + 0.5 * h * k2, tm)
-    k4 = f(x + h * k3, t1)
-    return ca.Function("rk4", [x, t0, t1, h], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    return linear_input_rk4(lambda x, tau: ca.vertcat(x[n:], fd(x[:n], x[n:], tau, p)[0]),
+                            2 * n, 6)
 
 
 def integration_errors(problem: JumpProblem, result, substeps: int = 40,
