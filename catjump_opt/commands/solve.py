@@ -59,6 +59,15 @@ def run(args) -> int:
     for ph in sol.phase_times():
         print(f"  {ph['name']:<10} {ph['contact']:<8} {ph['t_start']:.3f} -> "
               f"{ph['t_end']:.3f} s")
+    res = sol.resolution()["max_position_defect"]
+    finite = {k: v for k, v in res.items() if isinstance(v, float)}
+    if finite:
+        ranked = {k: (float("inf") if v != v else v) for k, v in finite.items()}  # nan: blew up
+        name, worst = max(ranked.items(), key=lambda kv: kv[1])
+        note = "" if worst <= 1e-2 else (" — not resolved by the mesh there: a simulation "
+                                         "will not follow it (see --refine, README)")
+        print(f"resolution: worst local re-integration defect {worst:.1e} rad/m in "
+              f"{name}{note}")
     print(f"wrote {out}/trajectory.csv, solution.json" + ("" if args.no_plots
                                                           else ", summary.png"))
     if not r.success:

@@ -8,6 +8,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from catjump_opt import __version__
 from catjump_opt.config import ProblemConfig
 from catjump_opt.errors import CatjumpError
@@ -73,6 +75,30 @@ class JumpSolution:
                         "impulse": [float(w[0]), float(w[1])]})
         return out
 
+    def resolution(self) -> dict[str, Any]:
+        """Worst local re-integration defect per phase [rad, m] (:mod:`jump.accuracy`).
+
+        Computed once per solution (about 0.4 s for the wall jump); a failed re-integration
+        gives ``nan``.
+        """
+        cached = self.__dict__.get("_resolution")
+        if cached is None:
+            from catjump_opt.jump.accuracy import integration_errors
+
+            try:
+                errs = integration_errors(self.problem, self.result)
+                worst = {k: float(np.nanmax(e.position)) if np.isfinite(e.position).any()
+                         else float("nan") for k, e in errs.items()}
+            except Exception as exc:  # noqa: BLE001 - reported, never raised from an export
+                worst = {"error": f"{type(exc).__name__}: {exc}"}
+            cached = {"max_position_defect": worst,
+                      "what": "largest change of the positions [rad, m] when each mesh interval "
+                              "is re-integrated with the exact dynamics from the solution's "
+                              "state at its start; > 1e-2 means the mesh does not resolve the "
+                              "motion there (a simulator will not follow it)"}
+            object.__setattr__(self, "_resolution", cached)
+        return cached
+
     def to_dict(self) -> dict[str, Any]:
         """The content of ``solution.json``."""
         cfg = self.problem.config
@@ -92,6 +118,7 @@ class JumpSolution:
                                 "source": self.problem.posture_source},
             "phases": self.phase_times(),
             "impacts": self.impacts(),
+            "resolution": self.resolution(),
             "solver": {
                 "status": r.status, "success": bool(r.success), "iterations": r.iterations,
                 "solve_time_s": r.solve_time_s, "build_time_s": r.build_time_s,

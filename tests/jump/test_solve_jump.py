@@ -47,6 +47,12 @@ def test_solve_succeeds_and_writes_the_files(run):
     assert set(sol["environment"]) >= {"wall_x", "roof_y", "floor_y", "mu"}
     assert sol["limits"]["tau_max"] == 10.0
     assert len(sol["impacts"]) == 2
+    # the mesh resolution is reported per phase; the default push is known to be unresolved
+    # (README, "Resolution between collocation points") while the kick is resolved
+    res = sol["resolution"]["max_position_defect"]
+    assert set(res) == {p["name"] for p in sol["phases"]}
+    assert all(v >= 0 for v in res.values())
+    assert res["push"] > 1e-2 and res["kick"] < 1e-2
 
 
 def test_csv_contract(run):
