@@ -242,7 +242,9 @@ def _check_resolution(table: TrajectoryTable, model, item: CheckItem, substeps: 
             if t[j] - t[i] <= 1e-12:
                 continue
             mode = ContactMode(F=table.contact_F[i] or None, R=table.contact_R[i] or None)
-            step = steps.setdefault(mode.label, _rk4_step(model, mode))
+            if mode.label not in steps:
+                steps[mode.label] = _rk4_step(model, mode)
+            step = steps[mode.label]
             m = max(substeps, int(np.ceil((t[j] - t[i]) / MAX_RK4_STEP)))
             ts = np.linspace(t[i], t[j], m + 1)
             taus = np.column_stack([np.interp(ts, t[rows], TAU[rows, k]) for k in range(6)])
