@@ -42,6 +42,11 @@ OBJECTIVES = ("effort", "time", "weighted")
 TRANSCRIPTIONS = ("hermite-simpson", "radau")
 
 
+#: Defaults of the start-of-jump settings in ``[initial]`` (see ``jump.problem.start_constraints``).
+START_DEFAULTS = {"release_accel": 2.0, "release_phase_accel": 0.0, "min_normal_force": 0.1,
+                  "max_start_accel": 100.0}
+
+
 @dataclass(frozen=True)
 class PhaseConfig:
     """One phase of the jump.
@@ -145,6 +150,10 @@ class ProblemConfig:
     normal_force_margin: float = 0.0
     ipopt: Mapping[str, Any] = field(default_factory=dict)
     raw: Mapping[str, Any] = field(default_factory=dict)
+
+    def start(self, key: str) -> float:
+        """A start-of-jump setting of ``initial`` (:data:`START_DEFAULTS` if absent)."""
+        return float(self.initial.get(key, START_DEFAULTS[key]))
 
     def phase(self, name: str) -> PhaseConfig:
         for p in self.phases:
@@ -260,6 +269,8 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     _keys(prob, {"name", "objective", "weights", "transcription", "degree", "landing_margin",
                  "clearance_smoothing", "description", "torque_rate_weight",
                  "normal_force_margin"}, "problem")
+    torque_rate_weight = _number(prob.get("torque_rate_weight", 0.0),
+                                 "problem.torque_rate_weight", nonneg=True)
     robot = robot_from_table(_table(cfg, "robot", "robot"))
     env: Environment = environment_from_table(_table(cfg, "environment", "environment"))
 
@@ -268,8 +279,7 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     tau_max = _number(lim.get("tau_max", 10.0), "limits.tau_max", positive=True)
     rate_max = (_number(lim["torque_rate_max"], "limits.torque_rate_max", positive=True)
                 if "torque_rate_max" in lim else math.inf)
-    if math.isfinite(rate_max) and _number(prob.get("torque_rate_weight", 0.0),
-                                           "problem.torque_rate_weight", nonneg=True) == 0:
+    if math.isfinite(rate_max) and torque_rate_weight == 0:
         raise ConfigError("limits.torque_rate_max",
                           "needs the torques as states: set problem.torque_rate_weight > 0")
     jl = {c: (tuple(DEFAULT_JOINT_LIMITS[c][0]), tuple(DEFAULT_JOINT_LIMITS[c][1]))
@@ -346,9 +356,7 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     phases = tuple(_phase(e, i) for i, e in enumerate(raw_phases))
     check_sequence(phases)
     for i, p in enumerate(phases):
-        if p.torque_rate_max is not None and _number(
-                prob.get("torque_rate_weight", 0.0), "problem.torque_rate_weight",
-                nonneg=True) == 0:
+        if p.torque_rate_max is not None and torque_rate_weight == 0:
             raise ConfigError(f"phases[{i}].torque_rate_max",
                               "needs the torques as states: set problem.torque_rate_weight > 0")
         if p.surface == "roof" and p.toe == "R":
@@ -368,20 +376,14 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
         degree=degree,
         initial={"posture": posture, "rear_toe_x": rear_toe_x, "direction": direction,
                  "joints": joints,
-                 "release_accel": _number(init.get("release_accel", 2.0),
-                                          "initial.release_accel", nonneg=True),
-                 "release_phase_accel": _number(init.get("release_phase_accel", 0.0),
-                                                "initial.release_phase_accel", nonneg=True),
-                 "min_normal_force": _number(init.get("min_normal_force", 0.1),
-                                             "initial.min_normal_force", nonneg=True),
-                 "max_start_accel": _number(init.get("max_start_accel", 100.0),
-                                            "initial.max_start_accel", positive=True)},
+                 **{k: _number(init.get(k, v), f"initial.{k}", nonneg=True,
+                               positive=k == "max_start_accel")
+                    for k, v in START_DEFAULTS.items()}},
         landing_margin=_number(prob.get("landing_margin", 0.03), "problem.landing_margin",
                                nonneg=True),
         clearance_smoothing=_number(prob.get("clearance_smoothing", 0.005),
                                     "problem.clearance_smoothing", positive=True),
-        torque_rate_weight=_number(prob.get("torque_rate_weight", 0.0),
-                                   "problem.torque_rate_weight", nonneg=True),
+        torque_rate_weight=torque_rate_weight,
         normal_force_margin=_number(prob.get("normal_force_margin", 0.0),
                                     "problem.normal_force_margin", nonneg=True),
         ipopt=dict(ipopt),

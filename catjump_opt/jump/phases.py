@@ -172,7 +172,7 @@ def released_toe_rising(pm: PhaseModel, cfg: ProblemConfig, toe: str) -> PathCon
     vy = ca.jtimes(y, q, dq)
     ay = ca.jtimes(vy, q, dq) + ca.jtimes(vy, dq, z)
     return PathConstraint("release_accel", ca.Function(f"rise_{pm.name}", [x, u, z, p], [ay]),
-                          cfg.initial.get("release_phase_accel", 0.0), np.inf)
+                          cfg.start("release_phase_accel"), np.inf)
 
 
 def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,

@@ -137,7 +137,7 @@ def build_jump_problem(cfg: ProblemConfig) -> JumpProblem:
                          np.concatenate([x0, np.full(nt, cfg.tau_max)]))
         released = None
         if (i == 0 and not pm.config.is_flight
-                and cfg.initial.get("release_phase_accel", 0.0) > 0):
+                and cfg.start("release_phase_accel") > 0):
             released = "F" if pm.view.pinned == "R" else "R"
         spec_i = build_phase(pm, cfg, last=i == len(models) - 1, p_bounds=p_bounds,
                              x0_bounds=x0_bounds, released=released)
@@ -199,8 +199,8 @@ def start_constraints(pm: PhaseModel, cfg: ProblemConfig, x0: np.ndarray,
     qv = ca.SX.sym("qv", n)
     J = ca.Function("J", [qv], [ca.jacobian(view.points(qv, p0)[1, k], qv)])(q0)
     a_up = J @ ddq0  # floor normal = +y; dq0 = 0 so no velocity term
-    fm = cfg.initial.get("min_normal_force", 0.1)
-    amax = cfg.initial.get("max_start_accel", 100.0)
+    fm = cfg.start("min_normal_force")
+    amax = cfg.start("max_start_accel")
     sig = [xs, xf, p, T]
     return (
         BoundaryConstraint("start_normal_force",
@@ -213,5 +213,5 @@ def start_constraints(pm: PhaseModel, cfg: ProblemConfig, x0: np.ndarray,
                            np.full(n, -amax), np.full(n, amax)),
         BoundaryConstraint("start_release_accel",
                            ca.Function("start_release", sig, [a_up]),
-                           cfg.initial.get("release_accel", 2.0), np.inf),
+                           cfg.start("release_accel"), np.inf),
     )
