@@ -39,7 +39,7 @@ def run(args) -> int:
         from catjump_opt.jump.refine import refine_jump
 
         refined = refine_jump(cfg, tol=args.refine, max_rounds=args.refine_rounds, first=sol,
-                              progress=progress)
+                              progress=progress, log=print)
         sol = refined.solution
     out = write_run(sol, Path(args.out), plots=not args.no_plots)
     if refined is not None:

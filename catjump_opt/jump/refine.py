@@ -107,7 +107,7 @@ def _round(sol: JumpSolution, errs: dict) -> RefineRound:
 
 def refine_jump(cfg: ProblemConfig, tol: float = 1e-3, max_rounds: int = 3,
                 max_intervals: int = 60, max_split: int = 4, first: JumpSolution | None = None,
-                progress=None, log=print) -> RefineResult:
+                progress=None, log=None) -> RefineResult:
     """Solve ``cfg``, then refine the meshes until every local defect is below ``tol``.
 
     Parameters
@@ -121,8 +121,8 @@ def refine_jump(cfg: ProblemConfig, tol: float = 1e-3, max_rounds: int = 3,
         Per-phase cap on the number of intervals.
     first : JumpSolution, optional
         A solution of ``cfg`` to start from (skips the first solve).
-    log : callable or None
-        Receives one line per round.
+    log : callable, optional
+        Receives one line per round (``print`` in ``catjump solve --refine``).
     """
     sol = first if first is not None else solve_jump(cfg, progress=progress)
     errs = integration_errors(sol.problem, sol.result)

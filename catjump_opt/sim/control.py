@@ -20,6 +20,7 @@ Controllers the engine can batch (``RunOptions.batch``, both schedules):
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -101,7 +102,7 @@ class CompiledController:
         return self._fast(t, x)[0]
 
 
-class SwitchedController:
+class SwitchedController(ABC):
     """Base class: a Python controller whose law between two events is a compiled Function.
 
     The engine calls it like any controller, ``(t, x, mode) -> u``; the first evaluation after
@@ -117,8 +118,9 @@ class SwitchedController:
     would run past it.
     """
 
-    def __call__(self, t: float, x: np.ndarray, mode: str) -> np.ndarray:  # pragma: no cover
-        raise NotImplementedError
+    @abstractmethod
+    def __call__(self, t: float, x: np.ndarray, mode: str) -> np.ndarray:
+        """The input at ``t`` in ``mode`` (a Python call; chooses the law for the segment)."""
 
     def compiled_law(self) -> tuple[CompiledController, float] | None:
         """The law of the last call and its clock origin [s], or ``None`` (no batching)."""
@@ -126,6 +128,7 @@ class SwitchedController:
 
     def record_batch(self, t: np.ndarray, x: np.ndarray) -> None:
         """The law was evaluated at times ``t`` (k,) [s] on states ``x`` (k, nx), in order."""
+        return None  # an optional hook: nothing to record by default
 
     def batch_horizon(self) -> float:
         """Time [s] of the next event the controller expects (``inf``: none).
