@@ -639,6 +639,12 @@ def _ipopt_rows(s: SolveFigures) -> list[str]:
     ]
 
 
+def _ms_per_call(evaluations: dict, name: str, none: float) -> float:
+    """Mean wall time of one call of CasADi function ``name`` [ms] (``none`` if not called)."""
+    calls, tot = evaluations.get(name, (0, 0.0))
+    return 1e3 * tot / calls if calls else none
+
+
 def format_report(rep: BenchReport) -> str:
     """The benchmark as a plain-text table (one ``label  value`` line per figure)."""
     c = rep.cold
@@ -659,8 +665,8 @@ def format_report(rep: BenchReport) -> str:
     out.append(_row("function evaluation [s]", f"{c.eval_time_s:.3f} ({share:.0f} %)"))
     out.append(_row("Ipopt internals [s]", f"{c.ipopt_time_s:.3f}"))
     for name in FUNCTIONS:
-        calls, tot = c.evaluations.get(name, (0, 0.0))
-        per = 1e3 * tot / calls if calls else 0.0
+        calls = c.evaluations.get(name, (0, 0.0))[0]
+        per = _ms_per_call(c.evaluations, name, 0.0)
         out.append(_row(f"  eval {name} [ms/call x calls]", f"{per:.3f} x {calls}"))
     out += _ipopt_rows(c)
     out.append(_row("compiled derivatives (codegen)",
@@ -695,10 +701,8 @@ def format_report(rep: BenchReport) -> str:
                 f"  {'deriv':<6}{'iter':>6}{'solve[s]':>10}{'ms/iter':>9}{'eval[s]':>9}"
                 f"{'eval %':>8}{'hess_l ms':>10}{'jac_g ms':>9}{'lin/it ms':>10}{'objective':>12}"]
         for s in rep.codegen_compare:
-            per = {}
-            for name in ("hess_l", "jac_g"):
-                calls, tot = s.evaluations.get(name, (0, 0.0))
-                per[name] = 1e3 * tot / calls if calls else float("nan")
+            per = {name: _ms_per_call(s.evaluations, name, float("nan"))
+                   for name in ("hess_l", "jac_g")}
             lin = 1e3 * s.linear_solver_cpu_s / max(s.iterations, 1)
             out.append(f"  {s.label:<6}{s.iterations:>6}{s.solve_time_s:>10.3f}"
                        f"{s.per_iteration_ms:>9.2f}{s.eval_time_s:>9.3f}"
