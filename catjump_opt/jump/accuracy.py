@@ -84,7 +84,8 @@ def integration_errors(problem: JumpProblem, result, substeps: int = 40,
             continue
         seg = result.trajectory.segment(pm.name)
         n = pm.n
-        p = np.array([result.params[pm.name][k] for k in spec.p_names], dtype=float)
+        p = np.array([result.params[pm.name][k] for k in spec.p_names[: pm.view.n_params]],
+                     dtype=float)
         fd = pm.view.forward_dynamics(pm.mode)
         step = _rk4_step(fd, n, p)
         frac = np.asarray(spec.mesh_fractions(), dtype=float)

@@ -174,7 +174,8 @@ def initial_guess(problem: JumpProblem) -> Guess:
         def z_of(s, ev=ev):
             return ev(s)[2]
 
-        guesses[pm.name] = PhaseGuess(x=x_of, u=np.zeros(6), z=z_of, p=anchor, T=T)
+        guesses[pm.name] = PhaseGuess(x=x_of, u=np.zeros(6), z=z_of,
+                                      p={"X": float(anchor[0]), "Y": float(anchor[1])}, T=T)
     nt = n_torque_states(cfg)
     if nt:  # torques as states start at zero, their rates too
         guesses = {k: _with_torque_states(v, nt) for k, v in guesses.items()}

@@ -18,7 +18,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from catjump_opt.jump.phases import PhaseModel
+from catjump_opt.jump.phases import PhaseModel, phase_params
 from catjump_opt.model.coordinates import CoordinateView, redundant_to_minimal
 from catjump_opt.model.robot import CHAIN_OFFSET
 from catjump_opt.ocp.spec import LinkSpec
@@ -50,11 +50,11 @@ def lift_off_link(before: PhaseModel, after: PhaseModel, nt: int = 0) -> LinkSpe
     """
     n, m = before.n, after.n
     xf = ca.SX.sym("xf", 2 * n + nt)
-    pb = ca.SX.sym("pb", 2)
+    pb = phase_params(before.view)[0]
     x0 = ca.SX.sym("x0", 2 * m + nt)
-    pa = ca.SX.sym("pa", 0)
+    pa = phase_params(after.view)[0]
     w = ca.SX.sym("w", 0)
-    qm, dqm = pinned_to_minimal(before.view)(xf[:n], xf[n : 2 * n], pb)
+    qm, dqm = pinned_to_minimal(before.view)(xf[:n], xf[n : 2 * n], pb[:2])
     g = x0[: 2 * m] - ca.vertcat(qm, dqm)
     return LinkSpec(
         name=f"lift_off_{before.name}",
@@ -72,12 +72,12 @@ def impact_link(before: PhaseModel, after: PhaseModel, mu: float, nt: int = 0) -
     chain = after.view.pinned
     n, m = after.n, minimal.n
     xf = ca.SX.sym("xf", 2 * m + nt)
-    pb = ca.SX.sym("pb", 0)
+    pb = phase_params(minimal)[0]
     x0 = ca.SX.sym("x0", 2 * n + nt)
-    X = ca.SX.sym("X", 2)
+    X = phase_params(after.view)[0]  # [anchor (X, Y); env]
     Lam = ca.SX.sym("Lambda", 2)
     qm_minus, dqm_minus = xf[:m], xf[m : 2 * m]
-    qm_after, dqm_plus = pinned_to_minimal(after.view)(x0[:n], x0[n : 2 * n], X)
+    qm_after, dqm_plus = pinned_to_minimal(after.view)(x0[:n], x0[n : 2 * n], X[:2])
     _, J = toe_jacobian_minimal(minimal, chain)(qm_minus)
     M = minimal.M(qm_minus, ca.SX(0, 1))
     nrm, tan = ca.DM(after.normal), ca.DM(after.tangent)

@@ -34,6 +34,26 @@ ACCEL_SCALE = 200.0
 TORQUE_RATE_SCALE = 20.0  # 1/s: torque rates are scaled by tau_max * this
 #: Points that are toes (checked with the exact block clearance).
 TOE_POINTS = ("F_toe", "R_toe")
+#: The environment's geometry [m], appended to every phase's parameters ``p`` as parameters
+#: fixed by their bounds: the constraints' symbolic expressions then do not depend on where
+#: the floor, wall and roof are, so a problem that differs only there has the same NLP graph
+#: (the same compiled derivatives, a solver that can be reused; see ``ocp.SolverCache``).
+ENV_NAMES = ("floor_y", "wall_x", "roof_y")
+
+
+def env_values(cfg: ProblemConfig) -> np.ndarray:
+    """``[floor_y, wall_x, roof_y]`` of ``cfg`` [m], shape (3,)."""
+    return np.array([cfg.env.floor_y, cfg.env.wall_x, cfg.env.roof_y], dtype=float)
+
+
+def phase_params(view: CoordinateView) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """Symbols ``(p, p_view, env)`` of a phase: ``p = [p_view; env]``.
+
+    ``p_view`` (``view.n_params``: the toe anchor ``(X, Y)`` [m] of a stance, empty in flight)
+    goes to the view's functions, ``env = [floor_y, wall_x, roof_y]`` [m] to the obstacles.
+    """
+    p = ca.SX.sym("p", view.n_params + len(ENV_NAMES))
+    return p, p[: view.n_params], p[view.n_params:]
 
 
 @dataclass(frozen=True)
@@ -123,16 +143,15 @@ def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig) -> tuple[PathConst
     """
     from catjump_opt.model.contact import block_clearance
 
-    env = cfg.env
     view = pm.view
     keep = [i for i, nm in enumerate(POINT_NAMES) if nm != f"{view.pinned}_toe"]
     qv = ca.SX.sym("qv", view.n)
-    p = ca.SX.sym("p", view.n_params)
-    pts = view.points(qv, p)
-    floor = ca.vertcat(*[pts[1, i] - env.floor_y for i in keep])
+    p, p_view, env = phase_params(view)
+    pts = view.points(qv, p_view)
+    floor = ca.vertcat(*[pts[1, i] - env[0] for i in keep])
     block = ca.vertcat(*[
-        block_clearance(pts[:, i], env, 0.0 if POINT_NAMES[i] in TOE_POINTS
-                        else cfg.clearance_smoothing)
+        block_clearance(pts[:, i], cfg.env, 0.0 if POINT_NAMES[i] in TOE_POINTS
+                        else cfg.clearance_smoothing, corner=(env[1], env[2]))
         for i in keep
     ])
     n = view.n
@@ -165,14 +184,23 @@ def released_toe_rising(pm: PhaseModel, cfg: ProblemConfig, toe: str) -> PathCon
     x = ca.SX.sym("x", 2 * n + nt)
     u = ca.SX.sym("u", 6)
     z = ca.SX.sym("z", n)
-    p = ca.SX.sym("p", pm.view.n_params)
+    p, p_view, _ = phase_params(pm.view)
     q, dq = x[:n], x[n: 2 * n]
     k = POINT_NAMES.index(f"{toe}_toe")
-    y = pm.view.points(q, p)[1, k]
+    y = pm.view.points(q, p_view)[1, k]
     vy = ca.jtimes(y, q, dq)
     ay = ca.jtimes(vy, q, dq) + ca.jtimes(vy, dq, z)
     return PathConstraint("release_accel", ca.Function(f"rise_{pm.name}", [x, u, z, p], [ay]),
                           cfg.start("release_phase_accel"), np.inf)
+
+
+def _param_bounds(view: CoordinateView, cfg: ProblemConfig, anchor_bounds):
+    """Bounds of ``p = [anchor; env]``: the anchor's (free if ``None``), env fixed."""
+    if anchor_bounds is None:
+        anchor_bounds = (np.full(view.n_params, -np.inf), np.full(view.n_params, np.inf))
+    env = env_values(cfg)
+    return (np.concatenate([np.asarray(anchor_bounds[0], dtype=float).ravel(), env]),
+            np.concatenate([np.asarray(anchor_bounds[1], dtype=float).ravel(), env]))
 
 
 def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
@@ -187,7 +215,8 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
     last : bool
         The final phase (the landing) ends without lift-off.
     p_bounds : (lb, ub)
-        Bounds of the toe anchor of a stance phase [m].
+        Bounds of the toe anchor ``(X, Y)`` of a stance phase [m]; the environment parameters
+        (:data:`ENV_NAMES`) are appended, fixed to ``cfg``'s values.
     x0_bounds : (lb, ub) or None
         Bounds of the initial state (the first phase starts at rest in a fixed posture).
     released : str or None
@@ -200,10 +229,10 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
     x = ca.SX.sym("x", 2 * n + nt)
     u = ca.SX.sym("u", 6)
     z = ca.SX.sym("z", n)
-    p = ca.SX.sym("p", view.n_params)
+    p, p_view, _ = phase_params(view)
     q, dq = x[:n], x[n : 2 * n]
     tau = x[2 * n :] if nt else u
-    residual = view.implicit_dynamics(mode)(q, dq, z, tau, ca.SX(0, 1), p)
+    residual = view.implicit_dynamics(mode)(q, dq, z, tau, ca.SX(0, 1), p_view)
     xdot = ca.vertcat(dq, z, u) if nt else ca.vertcat(dq, z)
     dynamics = ca.Function(f"dyn_{pm.name}", [x, u, z, p], [xdot])
     x_scale, u_scale, z_scale = _scales(pm, cfg)
@@ -215,7 +244,7 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
         np.zeros(n), np.zeros(n),
     )]
     if view.pinned is not None:
-        f = pm.toe_force()(q, dq, z, p)
+        f = pm.toe_force()(q, dq, z, p_view)
         nrm, tan = ca.DM(pm.normal), ca.DM(pm.tangent)
         fn = ca.dot(nrm, f)
         ft = ca.dot(tan, f)
@@ -261,7 +290,7 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
         + (TAU_NAMES if nt else ()),
         u_names=tuple(f"d_{t}" for t in TAU_NAMES) if nt else TAU_NAMES,
         z_names=tuple(f"dd_{s}" for s in view.names),
-        p_names=(("X", "Y") if view.pinned else ()),
+        p_names=(("X", "Y") if view.pinned else ()) + ENV_NAMES,
         dynamics=dynamics,
         n_intervals=pm.config.intervals,
         mesh=pm.config.mesh,
@@ -269,7 +298,7 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
         x_bounds=state_bounds(pm, cfg),
         u_bounds=(np.full(6, -rate_max), np.full(6, rate_max)) if nt
         else (np.full(6, -cfg.tau_max), np.full(6, cfg.tau_max)),
-        p_bounds=p_bounds,
+        p_bounds=_param_bounds(view, cfg, p_bounds),
         path=tuple(path),
         running_cost=running if (w_effort > 0 or nt) else None,
         terminal_cost=terminal if w_time > 0 else None,

@@ -3,17 +3,18 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
 
 from catjump_opt.config import DEFAULT_CROUCH, ProblemConfig
 from catjump_opt.jump.links import impact_link, lift_off_link
-from catjump_opt.jump.phases import PhaseModel, build_phase, n_torque_states
+from catjump_opt.jump.phases import PhaseModel, build_phase, n_torque_states, phase_params
 from catjump_opt.model.contact import ContactMode
 from catjump_opt.model.coordinates import CoordinateView, build_view, redundant_to_pinned
 from catjump_opt.model.robot import POINT_NAMES
+from catjump_opt.ocp.solve import SolverCache
 from catjump_opt.ocp.spec import BoundaryConstraint, ProblemSpec
 
 
@@ -112,10 +113,53 @@ def _anchor_bounds(cfg: ProblemConfig, pm: PhaseModel, first: bool, q0: np.ndarr
             np.array([env.wall_x - cfg.landing_margin, env.roof_y]))
 
 
-def build_jump_problem(cfg: ProblemConfig) -> JumpProblem:
-    """Assemble the phases, links, bounds and initial posture of ``cfg``."""
-    views = {name: build_view(name, cfg.robot) for name in ("minimal", "pinned_F", "pinned_R")}
-    q0, source = _initial_posture(cfg, views["minimal"])
+@dataclass
+class JumpCache:
+    """Caller-owned reuse across jump builds and solves (e.g. a sweep, a warm re-solve).
+
+    Attributes
+    ----------
+    solver : SolverCache
+        Passed to :func:`catjump_opt.ocp.solve.solve`: a problem that differs only in the
+        environment's geometry (floor, wall, roof: parameters fixed by bounds) reuses the
+        derivatives and the Ipopt instance of its twin.
+    views : dict
+        Coordinate views per robot (keyed by ``repr(cfg.robot)``).
+    postures : dict
+        Selected crouches per posture input (:func:`posture_key`), the ~1.5 s manipulability
+        search; it depends on the robot, the floor, the wall, the torque and joint limits
+        and the ``[initial]`` table, not on the roof.
+    """
+
+    solver: SolverCache = field(default_factory=SolverCache)
+    views: dict = field(default_factory=dict)
+    postures: dict = field(default_factory=dict)
+
+
+def posture_key(cfg: ProblemConfig) -> str:
+    """Everything the initial posture of ``cfg`` depends on, as a string."""
+    init = {k: cfg.initial.get(k) for k in ("posture", "joints", "rear_toe_x", "direction")}
+    return repr((cfg.robot, cfg.env.floor_y, cfg.env.wall_x, cfg.tau_max,
+                 sorted(cfg.joint_limits.items()), sorted(init.items())))
+
+
+def build_jump_problem(cfg: ProblemConfig, cache: JumpCache | None = None) -> JumpProblem:
+    """Assemble the phases, links, bounds and initial posture of ``cfg``.
+
+    ``cache`` (optional) reuses the coordinate views and the selected posture of an earlier
+    build with the same inputs.
+    """
+    memo = cache if cache is not None else JumpCache()
+    vkey = repr(cfg.robot)
+    if vkey not in memo.views:
+        memo.views[vkey] = {name: build_view(name, cfg.robot)
+                            for name in ("minimal", "pinned_F", "pinned_R")}
+    views = dict(memo.views[vkey])
+    pkey = posture_key(cfg)
+    if pkey not in memo.postures:
+        memo.postures[pkey] = _initial_posture(cfg, views["minimal"])
+    q0, source = memo.postures[pkey]
+    q0 = np.array(q0, dtype=float)
     models = []
     for pc in cfg.phases:
         if pc.is_flight:
@@ -182,7 +226,7 @@ def start_constraints(pm: PhaseModel, cfg: ProblemConfig, x0: np.ndarray,
     p0 = ca.DM(anchor)
     xs = ca.SX.sym("x0", 2 * n + 6)
     xf = ca.SX.sym("xf", 2 * n + 6)
-    p = ca.SX.sym("p", view.n_params)
+    p = phase_params(view)[0]
     T = ca.SX.sym("T")
     tau0 = xs[2 * n:]
     M0 = np.array(view.M(q0, p0))

@@ -16,7 +16,7 @@ from catjump_opt.errors import CatjumpError
 from catjump_opt.io import write_json, write_trajectory_csv
 from catjump_opt.jump.export import contacts_of, robot_trajectory
 from catjump_opt.jump.guess import initial_guess
-from catjump_opt.jump.problem import JumpProblem, build_jump_problem
+from catjump_opt.jump.problem import JumpCache, JumpProblem, build_jump_problem
 from catjump_opt.ocp.guess import Guess, from_result
 from catjump_opt.ocp.solve import SolveResult, solve
 from catjump_opt.ocp.transcription import HermiteSimpson, Radau
@@ -136,7 +136,7 @@ def transcription_of(cfg: ProblemConfig):
 
 
 def solve_jump(cfg: ProblemConfig, warm_start: Guess | None = None, progress=None,
-               ipopt: dict | None = None) -> JumpSolution:
+               ipopt: dict | None = None, cache: JumpCache | None = None) -> JumpSolution:
     """Build and solve the jump of ``cfg``; never raises for a solver failure.
 
     Parameters
@@ -148,16 +148,20 @@ def solve_jump(cfg: ProblemConfig, warm_start: Guess | None = None, progress=Non
         Per-iteration callback ``(iteration, objective, inf_pr, inf_du, elapsed_s)``.
     ipopt : dict, optional
         Extra Ipopt options (override the config's).
+    cache : JumpCache, optional
+        Reuse views, the selected crouch, derivatives and Ipopt instances of earlier solves
+        (a warm re-solve after moving the roof then skips the posture search, the
+        derivative build and the solver set-up; see :class:`JumpCache`).
     """
     t0 = time.perf_counter()
-    problem = build_jump_problem(cfg)
+    problem = build_jump_problem(cfg, cache)
     guess = warm_start if warm_start is not None else initial_guess(problem)
     setup = time.perf_counter() - t0
     options = dict(DEFAULT_IPOPT)
     options.update(cfg.ipopt)
     options.update(ipopt or {})
     result = solve(problem.spec, transcription_of(cfg), guess=guess, options=options,
-                   progress=progress)
+                   progress=progress, cache=cache.solver if cache is not None else None)
     traj = robot_trajectory(problem, result.dense(DENSE_PER_INTERVAL))
     return JumpSolution(problem, result, traj, setup)
 

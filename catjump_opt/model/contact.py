@@ -115,18 +115,20 @@ def is_touchdown(gap: float, gap_rate: float) -> bool:
     return gap <= 0.0 and gap_rate < 0.0
 
 
-def block_clearance(point, env: Environment, smoothing: float = 0.0):
+def block_clearance(point, env: Environment, smoothing: float = 0.0, corner=None):
     """Clearance of ``point`` from the wall-and-roof block ``x <= wall_x, y <= roof_y`` [m].
 
     The exact clearance ``max(x - wall_x, y - roof_y)`` is >= 0 exactly when the point is
     outside the block.  With ``smoothing = s > 0`` a log-sum-exp is returned instead, shifted so
     that it *under*-estimates the exact value (``smooth <= exact``), hence ``smooth >= 0``
-    still guarantees no penetration; it is smooth for gradient-based solvers.
+    still guarantees no penetration; it is smooth for gradient-based solvers.  ``corner =
+    (wall_x, roof_y)`` (numbers or CasADi symbols) overrides ``env``'s corner.
     """
     import casadi as ca
 
-    a = point[0] - env.wall_x
-    b = point[1] - env.roof_y
+    wall_x, roof_y = (env.wall_x, env.roof_y) if corner is None else corner
+    a = point[0] - wall_x
+    b = point[1] - roof_y
     if smoothing <= 0.0:
         return ca.fmax(a, b)
     s = smoothing

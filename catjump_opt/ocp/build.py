@@ -340,8 +340,12 @@ def phase_layout(ph: PhaseSpec, tr: Transcription, offset: int) -> PhaseLayout:
 
 
 def _interval_function(pb: ProblemSpec, i: int, ph: PhaseSpec, tr: Transcription,
-                       sym: type) -> tuple[ca.Function, list[tuple[str, int]]]:
-    """The per-interval Function ``(X, U, Z, p, h) -> (defects, path, cost)``."""
+                       sym: type) -> tuple[ca.Function, ca.Function, list[tuple[str, int]]]:
+    """The per-interval Functions ``(X, U, Z, p, h) -> (defects, path, cost)`` and ``-> cost``.
+
+    The cost-only Function makes the NLP objective (and ``grad_f``, which also returns it)
+    cheap: it does not evaluate the dynamics and path constraints.
+    """
     nxc = len(tr.x_tau) + 1
     nuc = len(tr.uz_tau) + (1 if tr.shares_end_uz else 0)
     X = sym.sym("X", ph.n_x, nxc)
@@ -375,7 +379,9 @@ def _interval_function(pb: ProblemSpec, i: int, ph: PhaseSpec, tr: Transcription
     f = ca.Function(function_name(f"{ph.name}_interval"), [X, U, Z, p, h],
                     [defects, path, cost],
                     ["X", "U", "Z", "p", "h"], ["defects", "path", "cost"])
-    return f, path_rows
+    f_cost = ca.Function(function_name(f"{ph.name}_interval_cost"), [X, U, Z, p, h], [cost],
+                         ["X", "U", "Z", "p", "h"], ["cost"])
+    return f, f_cost, path_rows
 
 
 def build(problem: ProblemSpec, transcription: Transcription,
@@ -498,16 +504,19 @@ def build(problem: ProblemSpec, transcription: Transcription,
         h = T * ca.DM(lay.fractions).T  # (1, N): one interval length per mapped call
         is_sx = True
         try:
-            f_int, path_rows = _interval_function(problem, i, ph, tr, ca.SX)
+            f_int, f_cost, path_rows = _interval_function(problem, i, ph, tr, ca.SX)
         except RuntimeError:
-            f_int, path_rows = _interval_function(problem, i, ph, tr, ca.MX)
+            f_int, f_cost, path_rows = _interval_function(problem, i, ph, tr, ca.MX)
             is_sx = False
         fmap = f_int.map(N, "serial") if parallel == "serial" else \
             f_int.map(N, "thread", max(1, min(N, os.cpu_count() or 1)))
         xc = lay.x_cols.ravel().tolist()
         uc = lay.uz_cols.ravel().tolist()
-        D, P, C = fmap(X[:, xc], U[:, uc], Z[:, uc], p, h)
-        J = J + ca.sum2(C)
+        args = (X[:, xc], U[:, uc], Z[:, uc], p, h)
+        D, P, _ = fmap(*args)
+        # the objective from a cost-only map: evaluating f (and grad_f, which returns f)
+        # must not evaluate the dynamics and path constraints of every interval
+        J = J + ca.sum2(f_cost.map(N, "serial")(*args))
         dyn = problem.function(f"phases[{i}].dynamics")
         dyn_fns[ph.name] = dyn
 

@@ -8,6 +8,7 @@ violation named by phase, node and constraint.  Bad specifications raise ``Confi
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -42,7 +43,10 @@ _DERIVATIVES = ("structured", "casadi")
 _WARM_IPOPT = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9,
                "warm_start_bound_frac": 1e-9, "warm_start_slack_bound_push": 1e-9,
                "warm_start_slack_bound_frac": 1e-9, "warm_start_mult_bound_push": 1e-9,
-               "mu_init": 1e-6}
+               "mu_init": 1e-5}
+# mu_init of a warm start: measured on wall_roof_jump.toml over five changes (roof +-2 cm,
+# +5 cm, wall -2 cm, tau_max -5 %): 1e-6 took 21/15/78/106/147 iterations, 1e-5 16/17/72/84/29
+# (3e-6: 12/16/72/114/22; 1e-4 and below 1e-6 worse), so 1e-5.
 
 
 @dataclass(frozen=True)
@@ -206,6 +210,18 @@ class _CacheEntry:
     nlp: NLP
     derivatives: dict = field(default_factory=dict)  # codegen mode -> Derivatives or False
     solvers: dict = field(default_factory=dict)
+    fingerprint: str = ""
+
+
+def nlp_fingerprint(nlp: NLP) -> str:
+    """SHA-256 of the serialised NLP graph ``x -> (f, g)`` (bounds are not part of it).
+
+    Two problems with the same fingerprint have the same objective and constraint functions,
+    variable scaling and layout, hence the same derivatives; they may differ in their bounds
+    (e.g. a parameter fixed by its bounds).  About 30 ms on the wall-and-roof jump.
+    """
+    fn = ca.Function("nlp_fingerprint", [nlp.x], [nlp.f, nlp.g])
+    return hashlib.sha256(fn.serialize().encode()).hexdigest()
 
 
 class SolverCache:
@@ -215,6 +231,10 @@ class SolverCache:
     ``ProblemSpec`` object (identity, not equality: the spec holds CasADi Functions) with the
     same transcription and ``parallel`` mode reuses the NLP and its structured derivatives;
     with the same options too, the ``nlpsol`` instance itself (only the guess changes).
+    A *different* spec whose transcribed NLP has the same graph (:func:`nlp_fingerprint`:
+    same functions, scaling and layout, other bounds — e.g. the jump after moving the roof,
+    whose geometry enters as parameters fixed by bounds) is transcribed again (~50 ms, for
+    its bounds) and reuses the derivatives and Ipopt instances of its twin.
     Owned by the caller; keeps at most ``max_entries`` problems (oldest dropped first).
     """
 
@@ -230,6 +250,12 @@ class SolverCache:
     def _entry(self, problem: ProblemSpec, tr: Any, parallel: str) -> _CacheEntry | None:
         for key, e in self._entries:
             if e.problem is problem and key == (repr(tr), parallel):
+                return e
+        return None
+
+    def _twin(self, fingerprint: str, tr: Any, parallel: str) -> _CacheEntry | None:
+        for key, e in self._entries:
+            if e.fingerprint == fingerprint and key == (repr(tr), parallel):
                 return e
         return None
 
@@ -394,8 +420,14 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     t_build = time.perf_counter()
     entry = cache._entry(problem, tr, parallel) if cache is not None else None
     if entry is None:
-        entry = _CacheEntry(problem, build(problem, tr, parallel=parallel))
+        nlp = build(problem, tr, parallel=parallel)
+        entry = _CacheEntry(problem, nlp)
         if cache is not None:
+            fp = nlp_fingerprint(nlp)
+            twin = cache._twin(fp, tr, parallel)
+            entry = _CacheEntry(problem, nlp, fingerprint=fp,
+                                derivatives=twin.derivatives if twin else {},
+                                solvers=twin.solvers if twin else {})
             cache._store(tr, parallel, entry)
     nlp = entry.nlp
     build_time = time.perf_counter() - t_build

@@ -34,12 +34,34 @@ class JumpPointSolver:
     fallback_cold : bool
         When a warm-started solve fails, solve again from the cold-start guess and keep that
         result (a bad neighbour must not make a feasible point look infeasible).
+    reuse : bool
+        Keep a :class:`~catjump_opt.jump.problem.JumpCache` in this instance (not pickled:
+        each process that unpickles the solver starts its own), so points that differ only
+        in the floor, wall or roof share the crouch search, the derivatives and the Ipopt
+        instance, and points with the same robot share the coordinate views.
     """
 
     runs_dir: str
     plots: bool = False
     ipopt: Mapping[str, Any] = field(default_factory=dict)
     fallback_cold: bool = True
+    reuse: bool = True
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state.pop("_jump_cache", None)  # CasADi solvers stay in the process that built them
+        return state
+
+    def _cache(self):
+        if not self.reuse:
+            return None
+        cache = self.__dict__.get("_jump_cache")
+        if cache is None:
+            from catjump_opt.jump.problem import JumpCache
+
+            cache = JumpCache()
+            object.__setattr__(self, "_jump_cache", cache)
+        return cache
 
     def __call__(self, config: Mapping[str, Any], warm_dir: str | None = None) -> dict[str, Any]:
         """Solve, write the run folder, return the row (see the module docstring)."""
@@ -49,12 +71,12 @@ class JumpPointSolver:
         cfg = parse_config(config)
         usable = warm_dir is not None and (Path(warm_dir) / "warm_start.pkl").exists()
         guess = load_warm_start(warm_dir) if usable else None  # a deleted source: cold
-        sol = solve_jump(cfg, warm_start=guess, ipopt=dict(self.ipopt))
+        sol = solve_jump(cfg, warm_start=guess, ipopt=dict(self.ipopt), cache=self._cache())
         total = sol.result.iterations
         cold_iters = None if guess is not None else sol.result.iterations
         warm_used = guess is not None
         if guess is not None and not sol.success and self.fallback_cold:
-            sol = solve_jump(cfg, ipopt=dict(self.ipopt))
+            sol = solve_jump(cfg, ipopt=dict(self.ipopt), cache=self._cache())
             total += sol.result.iterations
             cold_iters = sol.result.iterations
             warm_used = False

@@ -207,3 +207,33 @@ def test_solver_cache_reuses_the_build_and_gives_the_same_solution():
     with pytest.raises(ConfigError) as info:
         solve(pb, HermiteSimpson(), cache={})
     assert info.value.path == "cache"
+
+
+def _brachistochrone_to(x_end: float, n: int = 10) -> ProblemSpec:
+    """The brachistochrone of ocp_problems ending at ``x = x_end`` (a bound, not a function)."""
+    import dataclasses
+
+    pb = brachistochrone(n)
+    ph = dataclasses.replace(pb.phases[0], xf_bounds=([x_end, 5, -np.inf], [x_end, 5, np.inf]))
+    return ProblemSpec((ph,))
+
+
+def test_solver_cache_reuses_a_twin_that_differs_only_in_bounds():
+    from catjump_opt.ocp import SolverCache
+    from catjump_opt.ocp.solve import nlp_fingerprint
+
+    a_spec, b_spec = _brachistochrone_to(10.0), _brachistochrone_to(9.0)
+    fa = nlp_fingerprint(build(a_spec, HermiteSimpson()))
+    assert fa == nlp_fingerprint(build(b_spec, HermiteSimpson()))  # bounds are not in it
+    assert fa != nlp_fingerprint(build(brachistochrone(12), HermiteSimpson()))  # the mesh is
+    cache = SolverCache()
+    a = solve(a_spec, HermiteSimpson(), cache=cache)
+    b = solve(b_spec, HermiteSimpson(), cache=cache)
+    ea, eb = (e for _, e in cache._entries)
+    assert eb.derivatives is ea.derivatives and eb.solvers is ea.solvers
+    fresh = solve(b_spec, HermiteSimpson())  # an independent build and solver
+    assert a.success and b.success and fresh.success
+    assert b.objective == pytest.approx(fresh.objective, rel=1e-9)
+    assert b.objective != pytest.approx(a.objective, rel=1e-3)  # the new bounds were used
+    xf = b.phases["slide"].values.X[:, -1]
+    assert xf[0] == pytest.approx(9.0, abs=1e-8)

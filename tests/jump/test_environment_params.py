@@ -1,0 +1,101 @@
+"""The environment's geometry as phase parameters fixed by bounds, and the jump cache.
+
+The clearance constraints are checked against the obstacle geometry written out with numpy
+(the points from the view, the floor/wall/roof numbers from the config), and a warm re-solve
+through the cache against an independent solve without it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from catjump_opt.bench import with_intervals, with_roof
+from catjump_opt.config import load_config
+from catjump_opt.jump.phases import ENV_NAMES
+from catjump_opt.jump.problem import JumpCache, build_jump_problem
+from catjump_opt.jump.solve import solve_jump, transcription_of
+from catjump_opt.model.robot import POINT_NAMES
+from catjump_opt.ocp import build
+from catjump_opt.ocp.guess import from_result
+from catjump_opt.ocp.solve import nlp_fingerprint
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return with_intervals(load_config(ROOT / "problems/wall_roof_jump.toml"), divisor=4)
+
+
+def _moved(cfg, **env):
+    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, **env))
+
+
+def test_geometry_is_in_the_bounds_not_in_the_graph(cfg):
+    cache = JumpCache()
+    a = build_jump_problem(cfg, cache)
+    b = build_jump_problem(_moved(cfg, roof_y=cfg.env.roof_y + 0.03,
+                                  wall_x=cfg.env.wall_x - 0.02), cache)
+    na, nb = build(a.spec, transcription_of(cfg)), build(b.spec, transcription_of(cfg))
+    assert nlp_fingerprint(na) == nlp_fingerprint(nb)
+    for ph in b.spec.phases:
+        assert ph.p_names[-3:] == ENV_NAMES
+        lo, hi = ph.bounds("p")
+        np.testing.assert_array_equal(lo[-3:], [cfg.env.floor_y, cfg.env.wall_x - 0.02,
+                                                cfg.env.roof_y + 0.03])
+        np.testing.assert_array_equal(lo[-3:], hi[-3:])
+    # the wall moved: a posture search of its own; the roof alone: the first one reused
+    assert len(cache.postures) == 2
+    c = build_jump_problem(_moved(cfg, roof_y=0.7), cache)
+    assert len(cache.postures) == 2 and len(cache.views) == 1
+    assert np.array_equal(c.q0, a.q0) and c.posture_source == a.posture_source
+
+
+def test_clearance_uses_the_parameter_values(cfg):
+    """Floor and block clearance from the phase parameters equal the geometry by hand."""
+    pb = build_jump_problem(cfg)
+    i = [ph.name for ph in pb.spec.phases].index("flight2")
+    ph, pm = pb.spec.phases[i], pb.phases[i]
+    names = [c.name for c in ph.path]
+    floor = pb.spec.function(f"phases[{i}].path[{names.index('floor_clearance')}].fn")
+    block = pb.spec.function(f"phases[{i}].path[{names.index('block_clearance')}].fn")
+    rng = np.random.default_rng(3)
+    n = pm.n
+    env = np.array([0.05, -0.35, 0.62])  # not the config's: the values must come from p
+    for _ in range(5):
+        q = np.concatenate([[rng.uniform(-0.5, 0.2), rng.uniform(0.2, 0.9)],
+                            rng.uniform(-1.5, 1.5, n - 2)])
+        x = np.concatenate([q, np.zeros(ph.n_x - n)])  # velocities (and torques) unused
+        pts = np.array(pm.view.points(ca.DM(q), ca.DM(0, 1)))
+        got_floor = np.array(floor(x, np.zeros(6), np.zeros(n), env)).ravel()
+        got_block = np.array(block(x, np.zeros(6), np.zeros(n), env)).ravel()
+        np.testing.assert_allclose(got_floor, pts[1, :] - env[0], atol=1e-12)
+        for k, name in enumerate(POINT_NAMES):
+            exact = max(pts[0, k] - env[1], pts[1, k] - env[2])
+            if name.endswith("_toe"):
+                assert got_block[k] == pytest.approx(exact, abs=1e-12)
+            else:  # the smooth under-estimate, within its log(2) smoothing band
+                s = cfg.clearance_smoothing
+                assert exact - s * np.log(2) - 1e-12 <= got_block[k] <= exact + 1e-12
+
+
+@pytest.mark.slow
+def test_warm_resolve_through_the_cache_matches_an_independent_solve(cfg):
+    cache = JumpCache()
+    cold = solve_jump(cfg, cache=cache)
+    assert cold.result.success
+    moved = with_roof(cfg, 0.02)
+    warm = solve_jump(moved, warm_start=from_result(cold.result), cache=cache)
+    fresh = solve_jump(moved, warm_start=from_result(cold.result))
+    assert warm.result.success and fresh.result.success
+    assert warm.result.objective == pytest.approx(fresh.result.objective, rel=1e-8)
+    assert warm.result.iterations == fresh.result.iterations
+    land = warm.result.params["land"]
+    assert land["Y"] == pytest.approx(cfg.env.roof_y + 0.02, abs=1e-12)
+    assert land["roof_y"] == pytest.approx(cfg.env.roof_y + 0.02, abs=1e-12)
+    assert warm.result.max_violation.value < 1e-6
