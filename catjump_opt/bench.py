@@ -287,12 +287,12 @@ def _codegen_env(mode: str | None):
 
 
 def _profiled_solve(label: str, cfg: ProblemConfig, opts: Mapping[str, Any], n_int: int,
-                    warm_start=None) -> tuple[SolveFigures, Any]:
+                    warm_start=None, cache=None) -> tuple[SolveFigures, Any]:
     from catjump_opt.jump.solve import solve_jump
 
     with _profiled(opts) as (o, read):
         c0 = time.process_time()
-        sol = solve_jump(cfg, warm_start=warm_start, ipopt=o)
+        sol = solve_jump(cfg, warm_start=warm_start, ipopt=o, cache=cache)
         cpu = time.process_time() - c0
         prof = read()
     return dataclasses.replace(_figures(label, sol, n_int, cpu), **prof), sol
@@ -348,6 +348,7 @@ def run_bench(config: str | Path, *, quick: bool = False, warm: bool = False,
     -------
     BenchReport
     """
+    from catjump_opt.jump.problem import JumpCache
     from catjump_opt.ocp.assembly import CODEGEN_MODES, default_codegen
     from catjump_opt.ocp.guess import from_result
 
@@ -365,14 +366,15 @@ def run_bench(config: str | Path, *, quick: bool = False, warm: bool = False,
     with _codegen_env(codegen):
         mode = default_codegen()
         say(f"cold start (codegen {mode})")
-        cold, sol = _profiled_solve("cold", cfg, opts, n_int)
+        jump_cache = JumpCache()
+        cold, sol = _profiled_solve("cold", cfg, opts, n_int, cache=jump_cache)
         say("second build of the same problem (SolverCache)")
         cached = _cached_build(cfg, sol, opts)
         warm_fig = None
         if warm:
-            say(f"warm re-solve, roof +{WARM_ROOF_SHIFT} m")
+            say(f"warm re-solve, roof +{WARM_ROOF_SHIFT} m (JumpCache of the cold start)")
             warm_fig, _ = _profiled_solve("warm", with_roof(cfg, WARM_ROOF_SHIFT), opts, n_int,
-                                          warm_start=from_result(sol.result))
+                                          warm_start=from_result(sol.result), cache=jump_cache)
         table = []
         if scaling:
             for k in factors:
@@ -681,7 +683,10 @@ def format_report(rep: BenchReport) -> str:
         out.append(_row("objective", f"{w.objective:.6g}"))
         out.append(_row("Ipopt iterations", f"{w.iterations}"))
         out.append(_row("solve wall time [s]", f"{w.solve_time_s:.3f}"))
+        out.append(_row("build: model + guess [s]", f"{w.model_time_s:.3f}"))
         out.append(_row("build: NLP + solver setup [s]", f"{w.build_time_s:.3f}"))
+        out.append(_row("whole re-solve, build + solve [s]", f"{w.total_time_s:.3f}"))
+        out.append(_row("compiled derivatives (codegen)", f"{w.compiled_blocks} blocks"))
         out.append(_row("time per iteration [ms]", f"{w.per_iteration_ms:.2f}"))
         out += _ipopt_rows(w)
         out.append(_row("CPU time, model+build+solve [s]", f"{w.cpu_time_s:.3f}"))

@@ -124,8 +124,16 @@ class ProblemConfig:
     normal_force_margin : float
         Lower bound of every stance's normal force, as a fraction of the robot's weight m g,
         at every collocation point except a lift-off (where the force is zero).
+    landing_floor_clearance : float
+        At the end of the last phase every robot point but the landing toe is at least this
+        high above the floor [m] (0: only not below it).  The wall-and-roof jump otherwise
+        ends with the hanging rear toe a few mm above the floor and descending.
     ipopt : dict
         Ipopt options passed through.
+    parallel : str
+        ``'serial'`` or ``'thread'``: evaluation of the per-interval functions and their
+        derivatives mapped over the mesh (``[solver] parallel``; threads pay on an idle
+        multi-core machine, not next to other solves).
     raw : dict
         The config as resolved (for ``solution.json``).
     """
@@ -148,7 +156,9 @@ class ProblemConfig:
     clearance_smoothing: float = 0.005
     torque_rate_weight: float = 0.0
     normal_force_margin: float = 0.0
+    landing_floor_clearance: float = 0.0
     ipopt: Mapping[str, Any] = field(default_factory=dict)
+    parallel: str = "serial"
     raw: Mapping[str, Any] = field(default_factory=dict)
 
     def start(self, key: str) -> float:
@@ -268,7 +278,7 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     prob = _table(cfg, "problem", "problem")
     _keys(prob, {"name", "objective", "weights", "transcription", "degree", "landing_margin",
                  "clearance_smoothing", "description", "torque_rate_weight",
-                 "normal_force_margin"}, "problem")
+                 "normal_force_margin", "landing_floor_clearance"}, "problem")
     torque_rate_weight = _number(prob.get("torque_rate_weight", 0.0),
                                  "problem.torque_rate_weight", nonneg=True)
     robot = robot_from_table(_table(cfg, "robot", "robot"))
@@ -345,10 +355,13 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
         joints = [_number(x, f"initial.joints[{i}]") for i, x in enumerate(joints)]
 
     solver = _table(cfg, "solver", "solver")
-    _keys(solver, {"ipopt"}, "solver")
+    _keys(solver, {"ipopt", "parallel"}, "solver")
     ipopt = solver.get("ipopt", {})
     if not isinstance(ipopt, dict):
         raise ConfigError("solver.ipopt", "expected a table of Ipopt options")
+    parallel = solver.get("parallel", "serial")
+    if parallel not in ("serial", "thread"):
+        raise ConfigError("solver.parallel", f"expected 'serial' or 'thread', got {parallel!r}")
 
     raw_phases = cfg.get("phases")
     if not isinstance(raw_phases, list) or not raw_phases:
@@ -386,7 +399,10 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
         torque_rate_weight=torque_rate_weight,
         normal_force_margin=_number(prob.get("normal_force_margin", 0.0),
                                     "problem.normal_force_margin", nonneg=True),
+        landing_floor_clearance=_number(prob.get("landing_floor_clearance", 0.0),
+                                        "problem.landing_floor_clearance", nonneg=True),
         ipopt=dict(ipopt),
+        parallel=parallel,
         raw=dict(cfg),
     )
 

@@ -90,3 +90,13 @@ def test_missing_file_and_bad_toml(tmp_path):
     p.write_text("[problem\nname=")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_config(p)
+
+
+def test_solver_parallel_is_checked_and_passed_on():
+    raw = tomllib.loads((PROBLEMS / "vertical_jump.toml").read_text())
+    assert parse_config(raw).parallel == "serial"
+    raw.setdefault("solver", {})["parallel"] = "thread"
+    assert parse_config(raw).parallel == "thread"
+    raw["solver"]["parallel"] = "openmp"
+    with pytest.raises(ConfigError, match="solver.parallel"):
+        parse_config(raw)

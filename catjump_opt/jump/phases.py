@@ -133,13 +133,15 @@ def _scales(pm: PhaseModel, cfg: ProblemConfig):
     return x_scale, u_scale, np.full(n, ACCEL_SCALE)
 
 
-def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig) -> tuple[PathConstraint, ...]:
+def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig,
+                          final_floor_margin: float = 0.0) -> tuple[PathConstraint, ...]:
     """No point of the robot inside the floor or the wall-and-roof block.
 
     All points but the pinned toe: ``y >= floor_y``; block clearance ``>= 0`` — exact
     (``max(x - wall_x, y - roof_y)``) for the free toes, which touch the wall or roof at
     the end of a flight, and a smooth conservative under-estimate (log-sum-exp, smoothing
-    ``problem.clearance_smoothing``) for the other points.
+    ``problem.clearance_smoothing``) for the other points.  ``final_floor_margin > 0`` [m]
+    adds ``y >= floor_y + margin`` at the phase's final point (``landing_floor_clearance``).
     """
     from catjump_opt.model.contact import block_clearance
 
@@ -161,12 +163,18 @@ def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig) -> tuple[PathConst
     sub = ca.Function("pts", [qv, p], [floor, block])
     f_floor, f_block = sub(x[:n], p)
     k = len(keep)
-    return (
+    out = (
         PathConstraint("floor_clearance", ca.Function("floor_clearance", [x, u, z, p], [f_floor]),
                        np.zeros(k), np.full(k, np.inf)),
         PathConstraint("block_clearance", ca.Function("block_clearance", [x, u, z, p], [f_block]),
                        np.zeros(k), np.full(k, np.inf)),
     )
+    if final_floor_margin > 0:
+        out += (PathConstraint("landing_floor_clearance",
+                               ca.Function("landing_floor_clearance", [x, u, z, p], [f_floor]),
+                               np.full(k, final_floor_margin), np.full(k, np.inf),
+                               where="final"),)
+    return out
 
 
 def released_toe_rising(pm: PhaseModel, cfg: ProblemConfig, toe: str) -> PathConstraint:
@@ -266,7 +274,8 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
             path.append(PathConstraint(
                 "lift_off", ca.Function(f"lo_{pm.name}", [x, u, z, p], [fn / weight]),
                 0.0, 0.0, where="final"))
-    path += list(clearance_constraints(pm, cfg))
+    path += list(clearance_constraints(
+        pm, cfg, cfg.landing_floor_clearance if last else 0.0))
     if released is not None:
         path.append(released_toe_rising(pm, cfg, released))
 

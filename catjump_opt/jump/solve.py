@@ -161,7 +161,8 @@ def solve_jump(cfg: ProblemConfig, warm_start: Guess | None = None, progress=Non
     options.update(cfg.ipopt)
     options.update(ipopt or {})
     result = solve(problem.spec, transcription_of(cfg), guess=guess, options=options,
-                   progress=progress, cache=cache.solver if cache is not None else None)
+                   progress=progress, cache=cache.solver if cache is not None else None,
+                   parallel=cfg.parallel)
     traj = robot_trajectory(problem, result.dense(DENSE_PER_INTERVAL))
     return JumpSolution(problem, result, traj, setup)
 

@@ -99,3 +99,31 @@ def test_warm_resolve_through_the_cache_matches_an_independent_solve(cfg):
     assert land["Y"] == pytest.approx(cfg.env.roof_y + 0.02, abs=1e-12)
     assert land["roof_y"] == pytest.approx(cfg.env.roof_y + 0.02, abs=1e-12)
     assert warm.result.max_violation.value < 1e-6
+
+
+def test_landing_floor_clearance_is_a_final_constraint_of_the_last_phase(cfg):
+    from catjump_opt.config import parse_config
+    from catjump_opt.errors import ConfigError
+
+    raw = dict(cfg.raw)
+    raw["problem"] = dict(raw["problem"], landing_floor_clearance=0.02)
+    pb = build_jump_problem(parse_config(raw))
+    last = len(pb.spec.phases) - 1
+    for i, ph in enumerate(pb.spec.phases):
+        names = [c.name for c in ph.path]
+        assert ("landing_floor_clearance" in names) == (i == last)
+    ph, pm = pb.spec.phases[last], pb.phases[last]
+    c = next(c for c in ph.path if c.name == "landing_floor_clearance")
+    assert c.where == "final" and np.all(np.asarray(c.lb) == 0.02)
+    # the function is the height above the floor of every point but the pinned (fore) toe
+    fn = pb.spec.function(f"phases[{last}].path[{ph.path.index(c)}].fn")
+    q = np.array([0.1, 0.3, 0.2, 0.4, -0.3, 0.5, 0.1, -0.2, 0.3][: pm.n])
+    p = np.concatenate([[-0.6, 0.5], [0.0, -0.4, 0.5]])
+    pts = np.array(pm.view.points(ca.DM(q), ca.DM(p[:2])))
+    keep = [k for k, nm in enumerate(POINT_NAMES) if nm != "F_toe"]
+    got = np.array(fn(np.concatenate([q, np.zeros(ph.n_x - pm.n)]), np.zeros(6),
+                      np.zeros(pm.n), p)).ravel()
+    np.testing.assert_allclose(got, pts[1, keep], atol=1e-12)
+    raw["problem"]["landing_floor_clearance"] = -0.01
+    with pytest.raises(ConfigError, match="problem.landing_floor_clearance"):
+        parse_config(raw)
