@@ -53,14 +53,23 @@ class JumpPointSolver:
         return state
 
     def _cache(self):
+        """This process's JumpCache: the Dask worker's (tasks arrive as fresh unpickled
+        copies of the solver), else this instance's."""
         if not self.reuse:
             return None
-        cache = self.__dict__.get("_jump_cache")
-        if cache is None:
-            from catjump_opt.jump.problem import JumpCache
+        from catjump_opt.jump.problem import JumpCache
 
+        holder: Any = self
+        try:
+            from distributed import get_worker
+
+            holder = get_worker()
+        except (ImportError, ValueError):  # not inside a Dask worker
+            pass
+        cache = holder.__dict__.get("_jump_cache")
+        if cache is None:
             cache = JumpCache()
-            object.__setattr__(self, "_jump_cache", cache)
+            object.__setattr__(holder, "_jump_cache", cache)
         return cache
 
     def __call__(self, config: Mapping[str, Any], warm_dir: str | None = None) -> dict[str, Any]:

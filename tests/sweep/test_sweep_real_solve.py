@@ -55,3 +55,35 @@ def test_two_tiny_jumps_through_the_default_solver(tmp_path):
         assert row["peak_friction_ratio"] == pytest.approx(ratio, rel=1e-12)
         assert 0.0 < row["peak_friction_ratio"] <= 1.0 + 1e-4  # mu = 1 on the floor (cone active)
     print("iterations cold / warm:", first["iterations"], second["iterations"])
+
+
+@pytest.mark.slow
+def test_points_that_move_the_roof_share_the_solvers_cache(tmp_path):
+    """Serial sweep over the roof: one posture search, one derivative build, the same
+    results as solves without any reuse; the cache is not pickled."""
+    import pickle
+
+    from catjump_opt.config import parse_config
+    from catjump_opt.jump.solve import load_warm_start, solve_jump
+    from catjump_opt.sweep.executor import SerialExecutor
+    from catjump_opt.sweep.solver import JumpPointSolver
+
+    h.write_base(tmp_path)
+    spec = parse_sweep({"sweep": {"base": "base.toml", "set": {"phases[*].intervals": 2}},
+                        "parameters": [{"path": "environment.roof_y", "values": [0.5, 0.52]}]},
+                       folder=tmp_path)
+    solver = JumpPointSolver(str(tmp_path / "runs"))
+    out = tmp_path / "out"
+    rep = run_sweep(spec, out, solve_point=solver, progress=False, plot=False,
+                    executor=SerialExecutor())
+    first, second = rep.rows
+    cache = solver._cache()
+    assert len(cache.postures) == 1 and len(cache.views) == 1
+    a, b = (e for _, e in cache.solver._entries)
+    assert b.derivatives is a.derivatives  # the moved roof reused the first point's
+    assert "_jump_cache" not in pickle.loads(pickle.dumps(solver)).__dict__
+    # an independent solve of the second point, no cache, the same warm start
+    raw2 = json.loads((out / second["run_dir"] / "solution.json").read_text())["config"]
+    fresh = solve_jump(parse_config(raw2), warm_start=load_warm_start(out / first["run_dir"]))
+    assert fresh.result.objective == pytest.approx(second["objective"], rel=1e-8)
+    assert fresh.result.iterations == second["iterations"]
