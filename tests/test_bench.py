@@ -59,9 +59,10 @@ def test_bench_command_prints_every_field(tmp_path, capsys):
     data = json.loads(out.read_text())
     cold = data["cold"]
     # NLP size of Hermite-Simpson from the mesh, derived independently of the builder:
-    # stance phases (pinned view, 7 coordinates): x 14, u 6, z 7, p 2; flights (9): x 18, u 6,
-    # z 9; every phase has 2N+1 state points and 2N+1 u/z points, plus T; impacts add 2 w.
-    sizes = {"stance": (14, 6, 7, 2), "flight": (18, 6, 9, 0)}
+    # stance phases (pinned view, 7 coordinates): x 14, u 6, z 7, p 2 + 3; flights (9): x 18,
+    # u 6, z 9, p 3 (the floor/wall/roof parameters, fixed by their bounds); every phase has
+    # 2N+1 state points and 2N+1 u/z points, plus T; impacts add 2 w.
+    sizes = {"stance": (14, 6, 7, 5), "flight": (18, 6, 9, 3)}
     kinds = ["stance", "flight", "stance", "flight", "stance"]
     n_int = [3, 3, 2, 3, 2]
     n_var = sum((nx + nu + nz) * (2 * n + 1) + np_ + 1
