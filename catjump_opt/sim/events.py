@@ -123,7 +123,9 @@ def scan_batch(Z: np.ndarray, G0: np.ndarray, G1: np.ndarray, g_prev: np.ndarray
     n = Z.shape[0]
     sq = np.einsum("ij,ij->i", Z[:, :-1], Z[:, :-1])
     bad = ~(sq <= max_state_norm**2)
-    if G0.shape[1]:
+    if G0.shape[1] and (directions < 0).all() and (G0 > tol).all() and (G1 > tol).all():
+        pass  # fast path: every guard stays above its (shifted) zero, nothing can fire
+    elif G0.shape[1]:
         bad |= ~np.isfinite(G1).all(axis=1)
         a = armed_mask(G1, directions[None, :], tol)
         armed_k = np.vstack([armed[None, :],

@@ -27,30 +27,46 @@ from catjump_opt.model.robot import RobotModel
 
 
 def chol(A: ca.SX) -> ca.SX:
-    """Lower Cholesky factor ``L`` (n, n) of a symmetric positive definite SX matrix."""
+    """Lower Cholesky factor ``L`` (n, n) of a symmetric positive definite SX matrix.
+
+    Each column is scaled by the reciprocal of its pivot (one division per column instead of
+    one per entry: divisions are the slowest arithmetic of the compiled steps).
+    """
     n = A.shape[0]
     L = [[ca.SX(0) for _ in range(n)] for _ in range(n)]
     for j in range(n):
         s = A[j, j] - sum((L[j][k] ** 2 for k in range(j)), ca.SX(0))
         L[j][j] = ca.sqrt(s)
+        inv = L[j][j] / s  # = 1 / L[j][j]; CasADi would fold t * (1 / L) back into t / L
         for i in range(j + 1, n):
             t = A[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0))
-            L[i][j] = t / L[j][j]
+            L[i][j] = t * inv
     return ca.vertcat(*[ca.horzcat(*row) for row in L])
 
 
+def _reciprocal(d: ca.SX) -> ca.SX:
+    """``1 / d`` as an expression that products do not fold back into divisions
+    (``x * (1 / d)`` simplifies to ``x / d`` in CasADi; ``x * (d / d^2)`` stays a product)."""
+    return d / (d * d)
+
+
 def chol_solve(L: ca.SX, B: ca.SX) -> ca.SX:
-    """Solve ``L L^T Y = B`` by forward and back substitution (B: (n, m))."""
+    """Solve ``L L^T Y = B`` by forward and back substitution (B: (n, m)).
+
+    The pivots' reciprocals are formed once (shared by all columns and, through common
+    subexpression elimination, by every solve with the same ``L``).
+    """
     n = L.shape[0]
     m = B.shape[1]
+    inv = [_reciprocal(L[i, i]) for i in range(n)]
     cols = []
     for c in range(m):
         z = [None] * n
         for i in range(n):
-            z[i] = (B[i, c] - sum((L[i, k] * z[k] for k in range(i)), ca.SX(0))) / L[i, i]
+            z[i] = (B[i, c] - sum((L[i, k] * z[k] for k in range(i)), ca.SX(0))) * inv[i]
         y = [None] * n
         for i in reversed(range(n)):
-            y[i] = (z[i] - sum((L[k, i] * y[k] for k in range(i + 1, n)), ca.SX(0))) / L[i, i]
+            y[i] = (z[i] - sum((L[k, i] * y[k] for k in range(i + 1, n)), ca.SX(0))) * inv[i]
         cols.append(ca.vertcat(*y))
     return ca.horzcat(*cols) if cols else ca.SX(n, 0)
 
@@ -151,3 +167,35 @@ def projection_sx(model: RobotModel, mode: ContactMode, residual, n_iter: int = 
     M = model.M(q)
     dq, _ = kernels(M, J, M @ dq, ca.SX.zeros(J.shape[0], 1))
     return ca.Function(f"project_sx_{mode.ident}", [x], [ca.vertcat(q, dq)])
+
+
+def friction_solve_sx(model: RobotModel, mode: ContactMode,
+                      kernels: SchurKernels | None = None) -> ca.Function:
+    """The linear solve of a Rosenbrock-W step with the joint friction as its stiff part.
+
+    ``(x0 (24), hg, r (24), s (24)) -> (I - hg T)^-1 (r + T s)`` [same units as ``r``] with
+    ``T`` the friction block of the Jacobian of the constrained dynamics at ``x0``:
+    ``T = [[0, 0], [0, -W D]]``, ``D = diag(friction_vector(mode))`` [N·m·s/rad] and
+    ``W = M^-1 - M^-1 J^T X^-1 J M^-1`` the constrained inverse inertia of ``mode``
+    (``hg`` [s] is the step length times the method's ``gamma``).
+
+    With ``W_g`` the constrained inverse of ``M + hg D`` (the same KKT form as the
+    dynamics, with a heavier but still block-diagonal SPD mass matrix),
+    ``(I + hg W D)^-1 W = W_g``, so the velocity rows are
+    ``r_v - W_g D (hg r_v + s_v)``: one Schur solve, no 12x12 factorisation; the position
+    rows (``T`` has none) are ``r_q``.
+    """
+    kernels = kernels or SchurKernels()
+    x0 = ca.SX.sym("x0", 24)
+    hg = ca.SX.sym("hg")
+    r = ca.SX.sym("r", 24)
+    s = ca.SX.sym("s", 24)
+    q = x0[:12]
+    dvec = [float(v) for v in model.friction_vector(mode)]
+    D = ca.diag(ca.DM(dvec))
+    J = _jacobian(model, mode, q)
+    Mg = model.M(q) + hg * D
+    g = ca.DM(dvec) * (hg * r[12:] + s[12:])
+    a, _ = kernels(Mg, J, g, ca.SX.zeros(J.shape[0], 1))
+    return ca.Function(f"friction_solve_{mode.ident}", [x0, hg, r, s],
+                       [ca.vertcat(r[:12], r[12:] - a)], ["x0", "hg", "r", "s"], ["k"])

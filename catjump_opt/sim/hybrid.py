@@ -40,7 +40,7 @@ from catjump_opt.sim.control import (
 )
 from catjump_opt.sim.disturbance import NoDisturbance
 from catjump_opt.sim.events import armed_mask, crossed_any, locate_root, scan_batch
-from catjump_opt.sim.integrators import IntegratorOptions, Stepper, stack_guards
+from catjump_opt.sim.integrators import FastCall, IntegratorOptions, Stepper, stack_guards
 from catjump_opt.sim.result import SimEvent, SimResult
 from catjump_opt.sim.system import Guard, HybridSystem, Mode, Reset
 
@@ -109,8 +109,12 @@ class _ModeRuntime:
         stacked = stack_guards(self.guards, nx, nu, mode.name)
         self.python_guards = bool(self.guards) and stacked is None
         proj = mode.project if isinstance(mode.project, ca.Function) else None
-        self.stepper = Stepper(mode.dynamics, stacked, options, mode.name, proj)
+        self.stepper = Stepper(mode.dynamics, stacked, options, mode.name, proj, mode.stiff)
         self.python_project = mode.project is not None and proj is None
+        try:  # the projection after resets, without DM conversions
+            self.fast_project = FastCall(proj) if proj is not None else None
+        except ValueError:  # pragma: no cover - sparse outputs
+            self.fast_project = None
 
     def guard_values(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         if self.python_guards:
@@ -309,7 +313,7 @@ class Simulator:
                 ng = rt.stepper.n_guards
                 try:
                     Z, U, G0, G1 = rt.stepper.batch(fn.dense, K)(
-                        np.r_[x, t - t_org], h_b, D.ravel(order="F"))
+                        np.append(x, t - t_org), h_b, D.ravel(order="F"))
                     Z, U = Z.reshape(K, nx + 1)[:n_use], U.reshape(K, nu)[:n_use]
                     G0, G1 = G0.reshape(K, ng)[:n_use], G1.reshape(K, ng)[:n_use]
                     k_ok = scan_batch(Z, G0, G1, g_prev, armed, rt.directions,
@@ -334,9 +338,10 @@ class Simulator:
                     x = Z[k_ok - 1, :nx].copy()
                     t = ts[-1]
                     g_prev = G1[k_ok - 1].copy()
-                    armed = armed | np.logical_or.reduce(
-                        armed_mask(G1[:k_ok].T, rt.directions[:, None], opts.guard_zero_tol),
-                        axis=1)
+                    if not armed.all():
+                        armed = armed | np.logical_or.reduce(
+                            armed_mask(G1[:k_ok].T, rt.directions[:, None],
+                                       opts.guard_zero_tol), axis=1)
                     u_ctrl = U[k_ok - 1] - D[:, k_ok - 1]
                     if schedule.kind == "zoh":
                         k_tick += k_ok
@@ -388,10 +393,11 @@ class Simulator:
                          if can[i]]
                 if len(fired):
                     offs = np.broadcast_to(off, g1.shape)
-                    s_best, i_best, n_loc = self._locate(rt, x, u, h, g_start + offs,
-                                                         g1 + offs, fired, t, opts, offs)
-                    xe, _, _ = self._step(rt, x, u, s_best, t, opts)
-                    n_calls += n_loc + 1
+                    s_best, i_best, n_loc, xe = self._locate(rt, x, u, h, g_start + offs,
+                                                             g1 + offs, fired, t, opts, offs)
+                    if xe is None:  # the bracket's end stayed at the full step
+                        xe = x1.copy()
+                    n_calls += n_loc
                     event = (s_best, i_best, xe)
             if event is not None:
                 s_best, i_best, xe = event
@@ -482,7 +488,9 @@ class Simulator:
     @staticmethod
     def _project(rt: _ModeRuntime, x: np.ndarray, t: float) -> np.ndarray:
         try:
-            if isinstance(rt.mode.project, ca.Function):
+            if rt.fast_project is not None:
+                xp = rt.fast_project(x)[0]
+            elif isinstance(rt.mode.project, ca.Function):
                 xp = rt.mode.project.call([ca.DM(x)])[0].full().reshape(-1)
             else:
                 xp = np.asarray(rt.mode.project(x), dtype=float).reshape(-1)
@@ -496,12 +504,20 @@ class Simulator:
 
     def _locate(self, rt: _ModeRuntime, x: np.ndarray, u: np.ndarray, h: float,
                 g0: np.ndarray, g1: np.ndarray, fired, t: float,
-                opts: RunOptions, off: np.ndarray) -> tuple[float, int, int]:
-        """Earliest root among the fired guards; ``g0, g1`` already include ``off``."""
+                opts: RunOptions, off: np.ndarray) -> tuple[float, int, int, np.ndarray | None]:
+        """Earliest root among the fired guards; ``g0, g1`` already include ``off``.
+
+        Returns ``(s, guard index, evaluations, state at s)``; the state is that of the
+        evaluation at ``s`` (the step re-integrated over ``s``), ``None`` only if ``s`` is the
+        full step (not re-evaluated here).
+        """
         best_s, best_i, n_total = math.inf, -1, 0
+        states: dict[float, np.ndarray] = {}
         for i in fired:
             def g_of_s(s: float, i: int = int(i)) -> float:
-                return float(self._step(rt, x, u, s, t, opts)[2][i]) + float(off[i])
+                xs, _, gs = self._step(rt, x, u, s, t, opts)
+                states[s] = xs
+                return float(gs[i]) + float(off[i])
 
             s_hi = h
             # only search below the best time found so far
@@ -521,7 +537,7 @@ class Simulator:
         if best_i < 0:  # pragma: no cover - fired guards always bracket
             raise SimulationError(f"event location failed at t={t:.9g} s in mode "
                                   f"{rt.mode.name!r}")
-        return best_s, best_i, n_total
+        return best_s, best_i, n_total, states.get(best_s)
 
 
 def _batch_law(controller) -> tuple[CompiledController, float] | None:
@@ -531,15 +547,27 @@ def _batch_law(controller) -> tuple[CompiledController, float] | None:
     return controller.compiled_law()
 
 
+#: Batch lengths above 8 are multiples of this.
+BATCH_GRAIN = 8
+
+
 def _batch_size(n_avail: int, batch: int) -> int:
-    """Length of the batch Function for ``n_avail`` usable periods: ``batch``, or the
-    smallest power of two >= ``n_avail`` below it.  Few distinct lengths (their compiled batch
-    Functions are reused) and one call per stretch; the periods past ``n_avail`` are
-    discarded (one call costs more than the few periods it wastes)."""
+    """Length of the batch Function for ``n_avail`` usable periods: ``batch``; below it the
+    smallest power of two >= ``n_avail`` up to 8, then the smallest multiple of 8.  Few
+    distinct lengths (their batch Functions are reused) and one call per stretch; the periods
+    past ``n_avail`` (at most 7) are discarded."""
     if n_avail >= batch:
         return batch
-    k = 1 << (int(n_avail - 1).bit_length())
+    if n_avail <= BATCH_GRAIN:
+        k = 1 << (int(n_avail - 1).bit_length())
+    else:
+        k = -(-n_avail // BATCH_GRAIN) * BATCH_GRAIN
     return k if k < batch else batch
+
+
+def batch_lengths(batch: int) -> list[int]:
+    """Every length :func:`_batch_size` can return for ``RunOptions.batch = batch``."""
+    return sorted({_batch_size(n, batch) for n in range(2, batch + 1)}, reverse=True)
 
 
 def simulate(system: HybridSystem, x0: np.ndarray, mode: str, t_span: tuple[float, float],

@@ -9,8 +9,13 @@ so a single CasADi integrator object integrates any step length ``h`` with ``u``
 * ``"collocation"``: fixed-step Legendre collocation (``degree``) with ``n_substeps`` elements;
 * ``"rk4"``: the same classical RK4 as ``"rk"`` but written out as one MX expression fused with
   the projection and the guards (no CasADi integrator object); optionally JIT-compiled with
-  ``jit=True`` (needs a C compiler; the generated files are temporary and removed).  This is the
-  fast path: on the robot it is ~3x cheaper per step than ``"rk"`` without JIT.
+  ``jit=True`` (needs a C compiler; the generated files are temporary and removed).  On the robot
+  it is ~3x cheaper per step than ``"rk"`` without JIT.
+* ``"rosw"``: the Rosenbrock-W method ROS34PW2 (order 3, L-stable, 4 stages) written out and
+  fused like ``"rk4"``, with the mode's ``stiff`` solve (:class:`~catjump_opt.sim.system.Mode`)
+  as the linear part: linearly implicit in the stiff directions (the robot: the joint friction),
+  explicit elsewhere, no Newton iterations.  Stable at steps where RK4 diverges (the robot's
+  friction time constants are ~0.3 ms: RK4 needs <= 0.9 ms, ``"rosw"`` runs at 1 ms and longer).
 
 Fixed-step schemes re-integrating a shorter step (event location) use ``n_substeps`` sub-steps
 of that shorter step, so they are at least as accurate there as on the full step.
@@ -29,7 +34,21 @@ import numpy as np
 
 from catjump_opt.errors import ConfigError
 
-METHODS = ("cvodes", "rk", "collocation", "rk4")
+METHODS = ("cvodes", "rk", "collocation", "rk4", "rosw")
+
+#: ROS34PW2 (Rang & Angermann, BIT 45 (2005) 761-787): a 4-stage Rosenbrock-W method of
+#: order 3 for *any* approximate Jacobian ``T`` (W-method), L-stable and stiffly accurate.
+#: Hairer-Wanner form: ``(I - h gamma T) k_i = h f(x0 + sum_j A_ij k_j) + h T sum_j G_ij k_j``,
+#: ``x1 = x0 + sum_i b_i k_i``.
+ROS34PW2_GAMMA = 4.3586652150845900e-01
+ROS34PW2_A = ((), (8.7173304301691801e-01,),
+              (8.4457060015369423e-01, -1.1299064236397981e-01),
+              (0.0, 0.0, 1.0))
+ROS34PW2_G = ((), (-8.7173304301691801e-01,),
+              (-9.0338057013044082e-01, 5.4180672388095326e-02),
+              (2.4212380706095346e-01, -1.2232505839045147e+00, 5.4526025533510214e-01))
+ROS34PW2_B = (2.4212380706095346e-01, -1.2232505839045147e+00, 1.5452602553351023e+00,
+              4.3586652150845900e-01)
 
 
 @dataclass(frozen=True)
@@ -51,6 +70,8 @@ class IntegratorOptions:
     jit_dir : str or None
         Parent folder of the per-mode build folders (``tempfile.mkdtemp``); ``None`` uses the
         system temporary folder.  Nothing is written to the working directory.
+    jit_flags : tuple of str
+        gcc flags of the JIT build of the steps.
     """
 
     method: str = "cvodes"
@@ -60,6 +81,7 @@ class IntegratorOptions:
     degree: int = 3
     jit: bool = False
     jit_dir: str | None = None
+    jit_flags: tuple = ("-O1",)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -74,7 +96,7 @@ class IntegratorOptions:
             raise ConfigError("integrator.degree", f"must be >= 1, got {self.degree!r}")
 
     def casadi_options(self) -> dict:
-        if self.method == "rk4":
+        if self.method in ("rk4", "rosw"):
             return {}
         if self.method == "cvodes":
             return {"abstol": self.abstol, "reltol": self.reltol, "max_num_steps": 100000,
@@ -132,11 +154,15 @@ class Stepper:
         Used in CasADi function names.
     project_fn : casadi.Function or None
         ``x -> x`` applied to the end state inside the same call (before the guards).
+    stiff_fn : casadi.Function or None
+        The ``"rosw"`` linear solve ``(x0, hg, r, s) -> (I - hg T)^-1 (r + T s)`` (see
+        :class:`~catjump_opt.sim.system.Mode`); ``None``: ``T = 0``.
     """
 
     def __init__(self, dynamics: ca.Function, guard_fn: ca.Function | None,
                  options: IntegratorOptions, name: str = "mode",
-                 project_fn: ca.Function | None = None):
+                 project_fn: ca.Function | None = None,
+                 stiff_fn: ca.Function | None = None):
         nx = dynamics.size1_in(0) * dynamics.size2_in(0)
         nu = dynamics.size1_in(1) * dynamics.size2_in(1)
         self.nx, self.nu = nx, nu
@@ -146,7 +172,8 @@ class Stepper:
         ode = h * ca.reshape(dynamics(ca.reshape(x, dynamics.size_in(0)),
                                       ca.reshape(u, dynamics.size_in(1))), nx, 1)
         safe = "".join(c if c.isalnum() else "_" for c in name)
-        if options.method != "rk4":
+        fused = options.method in ("rk4", "rosw")
+        if not fused:
             integ = ca.integrator(f"I_{safe}", options.method, {"x": x, "p": p, "ode": ode},
                                   0.0, 1.0, options.casadi_options())
         x0 = ca.MX.sym("x0", nx)
@@ -164,6 +191,14 @@ class Stepper:
                 k3 = f(xf + hs / 2 * k2)
                 k4 = f(xf + hs * k3)
                 xf = xf + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        elif options.method == "rosw":
+            def f(xx):
+                return ca.reshape(dynamics(ca.reshape(xx, dynamics.size_in(0)),
+                                           ca.reshape(uu, dynamics.size_in(1))), nx, 1)
+
+            xf, hs = x0, hh / int(options.n_substeps)
+            for _ in range(int(options.n_substeps)):
+                xf = _rosw_step(f, stiff_fn, xf, hs)
         else:
             xf = integ(x0=x0, p=ca.vertcat(uu, hh))["xf"]
         if project_fn is not None:
@@ -176,7 +211,7 @@ class Stepper:
         outs = [ca.densify(o) for o in outs]  # FastCall needs dense buffers
         fopts: dict = {"cse": True}
         step = ca.Function(f"step_{safe}", [x0, uu, hh], outs, fopts)
-        if options.method == "rk4":
+        if fused:
             try:  # pure-SX dynamics/guards/projection: one flat SX expression (fast VM, JIT)
                 step = _jit_sx(step.expand(), {"cse": True}, prefix="sx")
             except RuntimeError:
@@ -185,7 +220,7 @@ class Stepper:
             build_dir = tempfile.mkdtemp(prefix=f"catjump_jit_{safe}_", dir=options.jit_dir)
             jit_opts = {"cse": True, "jit": True, "compiler": "shell", "jit_temp_suffix": True,
                         "jit_cleanup": True, "jit_name": "jit_step",
-                        "jit_options": {"flags": ["-O1"], "verbose": False,
+                        "jit_options": {"flags": list(options.jit_flags), "verbose": False,
                                         "directory": os.path.join(build_dir, "")}}
             step = ca.Function(f"jit_{safe}", [x0, uu, hh], step(x0, uu, hh), jit_opts) \
                 if step.is_a("MXFunction") else _jit_sx(step, jit_opts)
@@ -235,6 +270,22 @@ class Stepper:
         if self._fast_guards is None:
             return np.zeros(0)
         return self._fast_guards(x, u)[0]
+
+
+def _rosw_step(f, stiff_fn: ca.Function | None, x0: ca.MX, h: ca.MX) -> ca.MX:
+    """One ROS34PW2 step of length ``h`` from ``x0`` (symbolic; ``f(x) -> xdot``)."""
+    k: list = []
+    hg = h * ROS34PW2_GAMMA
+    for a_i, g_i in zip(ROS34PW2_A, ROS34PW2_G, strict=True):
+        y = x0 + sum((a * kj for a, kj in zip(a_i, k, strict=True) if a != 0.0), ca.MX(0))
+        r = h * f(y)
+        if stiff_fn is None:
+            k.append(r)
+            continue
+        s = h * sum((g * kj for g, kj in zip(g_i, k, strict=True) if g != 0.0),
+                    ca.MX.zeros(x0.shape[0], 1))
+        k.append(ca.vec(stiff_fn(x0, hg, r, s)))
+    return x0 + sum((b * kj for b, kj in zip(ROS34PW2_B, k, strict=True)), ca.MX(0))
 
 
 def _jit_sx(fn: ca.Function, opts: dict, prefix: str = "jit") -> ca.Function:

@@ -47,9 +47,11 @@ from catjump_opt.params import SURFACES, Environment, RobotParams
 from catjump_opt.sim.fast_dynamics import (
     SchurKernels,
     forward_dynamics_sx,
+    friction_solve_sx,
     impact_sx,
     projection_sx,
 )
+from catjump_opt.sim.integrators import FastCall
 from catjump_opt.sim.projection import build_projection, constraint_residuals
 from catjump_opt.sim.system import Guard, HybridSystem, Mode, Reset
 
@@ -237,7 +239,7 @@ def build_robot_hybrid(
     x = sym.sym("x", NX)
     u = sym.sym("u", NU)
     q, dq = x[:NQ], x[NQ:]
-    fns: dict[str, dict] = {"project": {}, "drift": {}, "fd": {}, "impact": {}}
+    fns: dict[str, dict] = {"project": {}, "drift": {}, "fd": {}, "impact": {}, "fast": {}}
     kernels = SchurKernels()
     for cm in modes.values():
         if dynamics == "sx":
@@ -306,7 +308,8 @@ def build_robot_hybrid(
         fns["drift"][label] = constraint_residuals(NQ, residual, jacobian,
                                                    name=f"drift_{cm.ident}")
         mode_objs.append(Mode(label, dyn, tuple(toe_guards(cm)),
-                              project=proj if project else None))
+                              project=proj if project else None,
+                              stiff=friction_solve_sx(model, cm, kernels)))
     system = HybridSystem(tuple(mode_objs), nx=NX, nu=NU)
     return RobotHybrid(model=model, system=system, modes=MappingProxyType(modes),
                        _fn=MappingProxyType(fns))
@@ -344,6 +347,20 @@ def _contact_of(x: np.ndarray, chain: str, env: Environment) -> str | None:
     return None
 
 
+def _fast(fns: Mapping, kind: str, cm: ContactMode):
+    """The :class:`~catjump_opt.sim.integrators.FastCall` of ``fns[kind][cm]`` (built once;
+    numpy in and out without DM conversions, ~5-15 us instead of ~40-100 us per call)."""
+    cache = fns["fast"]
+    key = (kind, cm)
+    if key not in cache:
+        try:
+            cache[key] = FastCall(fns[kind][cm])
+        except ValueError:  # pragma: no cover - sparse outputs: plain calls
+            f = fns[kind][cm]
+            cache[key] = lambda *a: [np.array(v).ravel() for v in f(*a)]
+    return cache[key]
+
+
 def _touchdown_reset(model: RobotModel, fns: dict, before: ContactMode, chain: str,
                      surface: str | None):
     """Reset of a touchdown of toe ``chain``; ``surface=None``: wall or roof by the active face.
@@ -364,13 +381,13 @@ def _touchdown_reset(model: RobotModel, fns: dict, before: ContactMode, chain: s
             s_other = _contact_of(xm, other, env)
             if s_other is not None:
                 after = after.with_contact(other, s_other)
-        dqp, _, Lam_v = (np.array(v).ravel() for v in fns["impact"][after](xm[:NQ], xm[NQ:]))
+        dqp, _, Lam_v = _fast(fns, "impact", after)(xm[:NQ], xm[NQ:])
         impulse = _world_impulses(after, Lam_v)
         xp = np.concatenate([xm[:NQ], dqp])
         # the paper's rule at once: a pinned toe that would pull lifts off
         released: dict[str, str] = {}
         for _ in range(2):
-            lam_v = np.array(fns["fd"][after](xp[:NQ], xp[NQ:], u)[2]).ravel()
+            lam_v = _fast(fns, "fd", after)(xp[:NQ], xp[NQ:], u)[2]
             pulling = [(c, sf) for i, (c, sf) in enumerate(after.contacts)
                        if -np.dot(lam_v[2 * i: 2 * i + 2], surface_normal(sf)) < 0.0]
             if not pulling:
@@ -382,7 +399,7 @@ def _touchdown_reset(model: RobotModel, fns: dict, before: ContactMode, chain: s
             # a released toe sits on its surface with no normal velocity: it must not
             # accelerate into it, otherwise no contact set is consistent (it would have to pull
             # to stay, and sinks when free) - a limit of the no-slip contact model
-            ddq = np.array(fns["fd"][after](xp[:NQ], xp[NQ:], u)[0]).ravel()
+            ddq = _fast(fns, "fd", after)(xp[:NQ], xp[NQ:], u)[0]
             for c, sf in released.items():
                 oc = CHAIN_OFFSET[c]
                 n = np.array(surface_normal(sf))

@@ -116,12 +116,19 @@ class Mode:
         ``x (nx,) -> x (nx,)`` applied after every accepted step and every reset (e.g. onto a
         constraint manifold); ``None`` for none.  A CasADi Function is fused into the step
         Function (no extra call per step) and guards are evaluated on the projected state.
+    stiff : casadi.Function or None
+        The linear solve of the Rosenbrock-W scheme (``IntegratorOptions(method="rosw")``):
+        ``(x0 (nx,), hg, r (nx,), s (nx,)) -> (I - hg T)^-1 (r + T s)`` with ``T`` an
+        approximation of the stiff part of the Jacobian ``df/dx`` at ``x0`` (e.g. the joint
+        friction, :func:`catjump_opt.sim.fast_dynamics.friction_solve_sx`).  ``None``: ``T = 0``
+        (the scheme is then an explicit third-order Runge-Kutta method).  Other schemes ignore it.
     """
 
     name: str
     dynamics: ca.Function
     guards: tuple[Guard, ...] = ()
     project: Any = None
+    stiff: Any = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.dynamics, ca.Function):
@@ -132,6 +139,10 @@ class Mode:
                 f"expected inputs (x, u) and output xdot, got {self.dynamics.n_in()} inputs",
             )
         object.__setattr__(self, "guards", tuple(self.guards))
+        if self.stiff is not None and (not isinstance(self.stiff, ca.Function)
+                                       or self.stiff.n_in() != 4):
+            raise ConfigError(f"mode[{self.name}].stiff",
+                              "must be a casadi.Function (x0, hg, r, s) -> k")
 
 
 @dataclass(frozen=True)

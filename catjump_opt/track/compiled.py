@@ -39,6 +39,7 @@ from catjump_opt.model.contact import surface_normal
 from catjump_opt.model.coordinates import redundant_to_minimal
 from catjump_opt.sim.control import CompiledController, SwitchedController
 from catjump_opt.sim.fast_dynamics import chol, chol_solve
+from catjump_opt.sim.hybrid import batch_lengths
 from catjump_opt.sim.integrators import FastCall
 from catjump_opt.track.controller import SensorNoise, TrackerOptions
 from catjump_opt.track.reference import PhaseReference, Reference, view_indices
@@ -480,14 +481,8 @@ class CompiledOpenLoop(SwitchedController):
 
 
 def batch_sizes(batch: int) -> list[int]:
-    """The batch lengths the simulator uses (``batch`` and the powers of two below it)."""
-    sizes = [batch] if batch > 1 else []
-    k = 1 << (max(batch - 1, 1).bit_length() - 1)
-    while k >= 2:
-        if k != batch:
-            sizes.append(k)
-        k //= 2
-    return sizes
+    """The batch lengths the simulator uses (:func:`catjump_opt.sim.hybrid.batch_lengths`)."""
+    return batch_lengths(batch) if batch > 1 else []
 
 
 def warm_up(sim, controller, reference: Reference, batch: int, h: float = 5e-4) -> None:

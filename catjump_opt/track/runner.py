@@ -3,7 +3,8 @@
 The plant is :func:`catjump_opt.sim.robot.build_robot_hybrid` with the plant parameters of a
 :class:`~catjump_opt.track.plant.PlantSpec`; the controller is evaluated every
 ``control_dt`` and right after every event (``ControlSchedule.continuous``), integration is
-RK4 with ``max_step``.  The run lasts the reference plus ``t_extra`` seconds (default 0: the
+the Rosenbrock-W scheme (or RK4, ``RunSettings.integrator``) with steps of
+``RunSettings.step``.  The run lasts the reference plus ``t_extra`` seconds (default 0: the
 landing is judged at the end of the reference; afterwards the last law holds its final sample).
 
 Landing (``landed``): at ``t_end - judge_margin`` the fore toe is pinned on the roof with no
@@ -43,6 +44,10 @@ from catjump_opt.track.reference import Reference
 CONTROLLERS = ("open-loop", "feedforward", "tvlqr", "ilc")
 
 
+#: Default integration step [s] per integrator.
+DEFAULT_STEP = {"rosw": 1e-3, "rk4": 5e-4}
+
+
 @dataclass(frozen=True)
 class RunSettings:
     """Numerical settings of a tracking run.
@@ -51,8 +56,16 @@ class RunSettings:
     ----------
     control_dt : float
         Controller period [s].
-    max_step : float
-        Integration step [s] (RK4).
+    max_step : float or None
+        Integration step [s]; ``None``: the integrator's default (``DEFAULT_STEP``: 1 ms for
+        ``"rosw"``, 0.5 ms for ``"rk4"``, the longest step at which RK4 stays stable on the
+        robot's joint friction).  The controller is re-evaluated at the start of every step
+        (and after every event), so the step is also the control period when it is shorter
+        than ``control_dt``.
+    integrator : {"rosw", "rk4"}
+        ``"rosw"`` (default): the Rosenbrock-W method of :mod:`catjump_opt.sim.integrators`,
+        linearly implicit in the joint friction; ``"rk4"``: classical RK4 (the previous
+        default).  Either is fused with the projection and the guards.
     t_extra : float
         Simulated time after the end of the reference [s].
     penetration_tol : float
@@ -79,7 +92,7 @@ class RunSettings:
     """
 
     control_dt: float = 1e-3
-    max_step: float = 5e-4
+    max_step: float | None = None
     t_extra: float = 0.0
     penetration_tol: float = 2e-3
     judge_margin: float = 0.005
@@ -88,16 +101,32 @@ class RunSettings:
     compiled: bool = True
     batch: int = 100
     warm_run: bool = True
+    integrator: str = "rosw"
+    jit_flags: tuple = ("-O3",)
 
     def __post_init__(self) -> None:
+        if self.integrator not in DEFAULT_STEP:
+            raise ConfigError("integrator", f"expected one of {tuple(DEFAULT_STEP)}, "
+                              f"got {self.integrator!r}")
         for k in ("control_dt", "max_step", "penetration_tol"):
             v = getattr(self, k)
+            if v is None and k == "max_step":
+                continue
             if not (math.isfinite(v) and v > 0):
                 raise ConfigError(k, f"must be a finite number > 0, got {v!r}")
         if not (math.isfinite(self.judge_margin) and self.judge_margin >= 0):
             raise ConfigError("judge_margin", f"must be >= 0 s, got {self.judge_margin!r}")
         if not (math.isfinite(self.t_extra) and self.t_extra >= 0):
             raise ConfigError("t_extra", f"must be >= 0 s, got {self.t_extra!r}")
+
+    @property
+    def step(self) -> float:
+        """The integration step [s] (``max_step`` or the integrator's default)."""
+        return self.max_step if self.max_step is not None else DEFAULT_STEP[self.integrator]
+
+    def integrator_options(self) -> IntegratorOptions:
+        return IntegratorOptions(method=self.integrator, jit=self.jit,
+                                 jit_flags=tuple(self.jit_flags))
 
 
 @dataclass(frozen=True)
@@ -176,7 +205,7 @@ def tracking_criterion(phase_errors: dict, weights: np.ndarray | None = None) ->
 def make_simulator(reference: Reference, plant: PlantSpec, settings: RunSettings):
     """``(RobotHybrid, Simulator)`` of the plant (reuse across trials on the same plant)."""
     hy = build_robot_hybrid(plant.params(reference.params), reference.env)
-    sim = Simulator(hy.system, IntegratorOptions(method="rk4", jit=settings.jit))
+    sim = Simulator(hy.system, settings.integrator_options())
     return hy, sim
 
 
@@ -251,9 +280,9 @@ def run_tracking(reference: Reference, controller: str, plant: PlantSpec,
     if settings.compiled:
         from catjump_opt.track.compiled import warm_up
 
-        warm_up(sim, ctrl, reference, settings.batch)
+        warm_up(sim, ctrl, reference, settings.batch, settings.step)
     t_end = reference.t_end + settings.t_extra
-    options = RunOptions(max_step=settings.max_step, batch=settings.batch)
+    options = RunOptions(max_step=settings.step, batch=settings.batch)
     schedule = ControlSchedule.continuous(settings.control_dt)
     if settings.warm_run:
         try:
