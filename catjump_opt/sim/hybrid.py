@@ -265,6 +265,7 @@ class Simulator:
         n_steps = n_calls = 0
         span_eps = 1e-12 * max(1.0, abs(tf))
         no_batch_at = math.nan  # start of a period the batch found an event in
+        pending = None  # (t, u, d, x_end, g_start, g_end, h) of that period, from the batch
         while t < tf - span_eps:
             law = None
             if (use_batch and armed is not None and g_prev is not None and t != no_batch_at
@@ -318,16 +319,22 @@ class Simulator:
                     G0, G1 = G0.reshape(K, ng)[:n_use], G1.reshape(K, ng)[:n_use]
                     k_ok = scan_batch(Z, G0, G1, g_prev, armed, rt.directions,
                                        opts.max_state_norm, opts.guard_zero_tol)
+                    computed = True
                 except RuntimeError:  # redo period by period, which reports t and mode
-                    k_ok = 0
+                    k_ok, computed = 0, False
                 n_calls += 1
                 if k_ok < n_use:
-                    no_batch_at = times[k_ok]  # redo that period singly
+                    no_batch_at = times[k_ok]  # handle that period by the single-step path
+                    if computed and k_ok > 0 and schedule.kind == "continuous":
+                        # ... with the batch's values for it (the same law, input and step)
+                        pending = (times[k_ok], U[k_ok].copy(), D[:, k_ok].copy(),
+                                   Z[k_ok, :nx].copy(), G0[k_ok].copy(), G1[k_ok].copy(), h_b)
                 if k_ok > 0:
                     if isinstance(controller, SwitchedController):
+                        n_rec = k_ok + (pending is not None)
                         controller.record_batch(
-                            np.array(times[:k_ok]),
-                            np.vstack([x[None, :], Z[:k_ok - 1, :nx]]))
+                            np.array(times[:n_rec]),
+                            np.vstack([x[None, :], Z[:n_rec - 1, :nx]]))
                     fill_inputs(U[0])
                     Zx = Z[:k_ok, :nx].copy()  # rows are views of this fresh array
                     ts.extend(times[1:k_ok + 1])
@@ -347,27 +354,45 @@ class Simulator:
                         k_tick += k_ok
                     n_steps += k_ok
                     continue
-            if schedule.kind == "continuous" and not fresh:
-                u_ctrl = control(t, x, rt.mode.name)
-                law_called = True
-            elif schedule.kind == "zoh" and t >= t0 + k_tick * schedule.period - span_eps:
-                u_ctrl = control(t, x, rt.mode.name)
-                law_called = True
-                k_tick = int(math.floor((t - t0) / schedule.period + 1e-9)) + 1
-            fresh = False
-            t_next = min(tf, t + max_step)
-            if schedule.kind == "zoh":
-                t_next = min(t_next, t0 + k_tick * schedule.period)
-            if breaks.size:
-                j = np.searchsorted(breaks, t + span_eps, side="right")
-                if j < breaks.size:
-                    t_next = min(t_next, float(breaks[j]))
-            h = t_next - t
-            u = u_ctrl + disturbance(t) if disturbed else u_ctrl
-            fill_inputs(u)
-            x1, g_start, g1 = self._step(rt, x, u, h, t, opts)
-            n_calls += 1
-            event = None
+            if pending is not None and pending[0] == t:
+                # the period a batch stopped at: its law evaluation, step and guards are known
+                _, u, d_k, x1, g_start, g1, h = pending
+                pending = None
+                u_ctrl = u - d_k
+                law_called, fresh = True, False
+                t_next = t + h
+                fill_inputs(u)
+                self._check_state(x1, t_next, rt.mode.name, opts)
+                if g1.size and not math.isfinite(float(g1.sum())):
+                    raise SimulationError(f"non-finite guard value at t={t_next:.9g} s in mode "
+                                          f"{rt.mode.name!r}")
+                event = None
+                recomputed = False
+            else:
+                pending = None
+                recomputed = True
+                if schedule.kind == "continuous" and not fresh:
+                    u_ctrl = control(t, x, rt.mode.name)
+                    law_called = True
+                elif schedule.kind == "zoh" and t >= t0 + k_tick * schedule.period - span_eps:
+                    u_ctrl = control(t, x, rt.mode.name)
+                    law_called = True
+                    k_tick = int(math.floor((t - t0) / schedule.period + 1e-9)) + 1
+            if recomputed:
+                fresh = False
+                t_next = min(tf, t + max_step)
+                if schedule.kind == "zoh":
+                    t_next = min(t_next, t0 + k_tick * schedule.period)
+                if breaks.size:
+                    j = np.searchsorted(breaks, t + span_eps, side="right")
+                    if j < breaks.size:
+                        t_next = min(t_next, float(breaks[j]))
+                h = t_next - t
+                u = u_ctrl + disturbance(t) if disturbed else u_ctrl
+                fill_inputs(u)
+                x1, g_start, g1 = self._step(rt, x, u, h, t, opts)
+                n_calls += 1
+                event = None
             if armed is None:  # the run starts or a mode was just entered
                 armed = armed_mask(g_start, rt.directions, opts.guard_zero_tol)
                 tol = opts.guard_zero_tol

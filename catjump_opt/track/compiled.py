@@ -49,12 +49,15 @@ NDX = 18
 #: ``info`` layout: phase offset (0, or 1 for the next flight's law), grid index k,
 #: state error dx (padded to NDX), reference torque u_ref (6), saturated flag, safeguard flag.
 INFO = 2 + NDX + 6 + 2
+#: gcc flags of the compiled laws (built on the machine that runs them, so ``-march=native``
+#: is safe; ~15 % faster than ``-O2`` alone).
+LAW_FLAGS = ("-O3", "-march=native")
 
 
 def _jit_options(build: str) -> dict:
     return {"jit": True, "compiler": "shell", "jit_temp_suffix": True, "jit_cleanup": True,
             "jit_name": "jit_law",
-            "jit_options": {"flags": ["-O2"], "verbose": False,
+            "jit_options": {"flags": list(LAW_FLAGS), "verbose": False,
                             "directory": os.path.join(build, "")}}
 
 

@@ -102,7 +102,7 @@ class RunSettings:
     batch: int = 100
     warm_run: bool = True
     integrator: str = "rosw"
-    jit_flags: tuple = ("-O3",)
+    jit_flags: tuple = ("-O3", "-march=native")
 
     def __post_init__(self) -> None:
         if self.integrator not in DEFAULT_STEP:
