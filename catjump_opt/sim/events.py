@@ -123,9 +123,37 @@ def scan_batch(Z: np.ndarray, G0: np.ndarray, G1: np.ndarray, g_prev: np.ndarray
     n = Z.shape[0]
     sq = np.einsum("ij,ij->i", Z[:, :-1], Z[:, :-1])
     bad = ~(sq <= max_state_norm**2)
-    if G0.shape[1] and (directions < 0).all() and (G0 > tol).all() and (G1 > tol).all():
-        pass  # fast path: every guard stays above its (shifted) zero, nothing can fire
-    elif G0.shape[1]:
+    if G0.shape[1] and (directions < 0).all():
+        # closing guards (the robot's): a row whose guards are all positive at both ends
+        # cannot fire whatever their arming (armed ones need <= 0, disarmed ones <= -tol);
+        # the few other rows get the scalar test of the single-step path
+        quiet = (G0 > 0.0).all(axis=1) & (G1 > 0.0).all(axis=1) & ~bad
+        if quiet.all():
+            return n
+        acc = None if armed.all() else np.logical_or.accumulate(G1 > tol, axis=0)
+        for k in np.flatnonzero(~quiet).tolist():
+            g1 = G1[k]
+            if bad[k] or not np.isfinite(g1).all():
+                return k
+            ak = armed if acc is None or k == 0 else armed | acc[k - 1]
+            prev = g_prev if k == 0 else G1[k - 1]
+            for a, b, c, on in zip(prev.tolist(), G0[k].tolist(), g1.tolist(), ak.tolist(),
+                                   strict=True):
+                off = 0.0 if on else tol
+                if (a + off > 0.0 and b + off <= 0.0) or (b + off > 0.0 and c + off <= 0.0):
+                    return k
+        return n
+    return _scan_rows(Z, G0, G1, g_prev, armed, directions, max_state_norm, tol)
+
+
+def _scan_rows(Z: np.ndarray, G0: np.ndarray, G1: np.ndarray, g_prev: np.ndarray,
+               armed: np.ndarray, directions: np.ndarray, max_state_norm: float,
+               tol: float) -> int:
+    """The full test of :func:`scan_batch` on every row."""
+    n = Z.shape[0]
+    sq = np.einsum("ij,ij->i", Z[:, :-1], Z[:, :-1])
+    bad = ~(sq <= max_state_norm**2)
+    if G0.shape[1]:
         bad |= ~np.isfinite(G1).all(axis=1)
         a = armed_mask(G1, directions[None, :], tol)
         armed_k = np.vstack([armed[None, :],

@@ -284,9 +284,15 @@ class Simulator:
                     if j < breaks.size:
                         limit = min(limit, float(breaks[j]))
                 h_b = max_step
+                n_cap = opts.batch
+                if isinstance(controller, SwitchedController):  # no longer than needed below
+                    horizon = controller.batch_horizon()
+                    if t < horizon < math.inf:
+                        n_cap = min(n_cap, math.ceil((horizon - t) / h_b - 1e-9) + 1)
                 times = [t]
-                while len(times) <= opts.batch:
-                    tn = times[-1] + h_b
+                tn = t
+                for _ in range(n_cap):
+                    tn = tn + h_b
                     if tn > limit:
                         break
                     times.append(tn)

@@ -317,7 +317,7 @@ class CompiledTracker(SwitchedController):
         self._off = self._advance(t, mode)
         xm = x + self.noise.sample(self._rng, x.size) if self.noise.std > 0 else x
         u, info = self.laws.fast[self.idx](t - self.t_switch, xm)
-        self._chunks.append(("call", self.idx, self._off, np.r_[u, info]))
+        self._chunks.append(("call", self.idx, self._off, np.concatenate((u, info))))
         self.t_last = t
         return u
 

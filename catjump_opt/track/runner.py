@@ -103,6 +103,7 @@ class RunSettings:
     warm_run: bool = True
     integrator: str = "rosw"
     jit_flags: tuple = ("-O3", "-march=native")
+    n_projection_iter: int = 1
 
     def __post_init__(self) -> None:
         if self.integrator not in DEFAULT_STEP:
@@ -204,7 +205,8 @@ def tracking_criterion(phase_errors: dict, weights: np.ndarray | None = None) ->
 
 def make_simulator(reference: Reference, plant: PlantSpec, settings: RunSettings):
     """``(RobotHybrid, Simulator)`` of the plant (reuse across trials on the same plant)."""
-    hy = build_robot_hybrid(plant.params(reference.params), reference.env)
+    hy = build_robot_hybrid(plant.params(reference.params), reference.env,
+                            n_projection_iter=settings.n_projection_iter)
     sim = Simulator(hy.system, settings.integrator_options())
     return hy, sim
 
