@@ -115,6 +115,9 @@ class _ModeRuntime:
             self.fast_project = FastCall(proj) if proj is not None else None
         except ValueError:  # pragma: no cover - sparse outputs
             self.fast_project = None
+        # the fused schemes' step of length 0 is the projection, in the (compiled) step
+        self.zero_step_projects = proj is not None and options.method in ("rk4", "rosw")
+        self.u_zero = np.zeros(nu)
 
     def guard_values(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         if self.python_guards:
@@ -268,7 +271,19 @@ class Simulator:
         pending = None  # (t, u, d, x_end, g_start, g_end, h) of that period, from the batch
         while t < tf - span_eps:
             law = None
-            if (use_batch and armed is not None and g_prev is not None and t != no_batch_at
+            entry = False  # a batch from the first period of a mode segment
+            if (use_batch and armed is None and g_prev is None and pending is None
+                    and schedule.kind == "continuous" and t != no_batch_at
+                    and isinstance(controller, SwitchedController)
+                    and not rt.python_guards and not rt.python_project):
+                # the Python call that picks the law of the segment, then a batch that starts
+                # with that same evaluation (its arming and entry tests as the single path's)
+                if not fresh:
+                    u_ctrl = control(t, x, rt.mode.name)
+                    law_called, fresh = True, True
+                law = _batch_law(controller)
+                entry = law is not None
+            elif (use_batch and armed is not None and g_prev is not None and t != no_batch_at
                     and not rt.python_guards and not rt.python_project and law_called):
                 law = _batch_law(controller)
             n_avail = 0
@@ -276,7 +291,7 @@ class Simulator:
                 if t >= t0 + k_tick * period - span_eps:
                     n_avail = math.floor((tf - t) / period + 1e-9)
                     h_b = period
-            elif law is not None and not fresh:  # continuous: steps of max_step from t
+            elif law is not None and (not fresh or entry):  # continuous: steps of max_step
                 # the step ends exactly as the single-step path would put them (t += h)
                 limit = tf
                 if breaks.size:
@@ -323,24 +338,36 @@ class Simulator:
                         np.append(x, t - t_org), h_b, D.ravel(order="F"))
                     Z, U = Z.reshape(K, nx + 1)[:n_use], U.reshape(K, nu)[:n_use]
                     G0, G1 = G0.reshape(K, ng)[:n_use], G1.reshape(K, ng)[:n_use]
-                    k_ok = scan_batch(Z, G0, G1, g_prev, armed, rt.directions,
-                                       opts.max_state_norm, opts.guard_zero_tol)
+                    armed_b, g_prev_b = armed, g_prev
+                    if entry:  # the single path's tests at a segment's first step
+                        armed_b = armed_mask(G0[0], rt.directions, opts.guard_zero_tol)
+                        g_prev_b = G0[0]  # no input jump before the first step
+                    if entry and self._fires_on_entry(rt, G0[0], opts) is not None:
+                        k_ok = 0
+                    else:
+                        k_ok = scan_batch(Z, G0, G1, g_prev_b, armed_b, rt.directions,
+                                          opts.max_state_norm, opts.guard_zero_tol)
                     computed = True
                 except RuntimeError:  # redo period by period, which reports t and mode
                     k_ok, computed = 0, False
                 n_calls += 1
                 if k_ok < n_use:
                     no_batch_at = times[k_ok]  # handle that period by the single-step path
-                    if computed and k_ok > 0 and schedule.kind == "continuous":
+                    if computed and (k_ok > 0 or entry) and schedule.kind == "continuous":
                         # ... with the batch's values for it (the same law, input and step)
                         pending = (times[k_ok], U[k_ok].copy(), D[:, k_ok].copy(),
                                    Z[k_ok, :nx].copy(), G0[k_ok].copy(), G1[k_ok].copy(), h_b)
                 if k_ok > 0:
+                    armed, g_prev = armed_b, g_prev_b
+                    fresh = False
                     if isinstance(controller, SwitchedController):
+                        # the evaluations of the batch (the entry one was the Python call)
                         n_rec = k_ok + (pending is not None)
-                        controller.record_batch(
-                            np.array(times[:n_rec]),
-                            np.vstack([x[None, :], Z[:n_rec - 1, :nx]]))
+                        first = 1 if entry else 0
+                        if n_rec > first:
+                            controller.record_batch(
+                                np.array(times[first:n_rec]),
+                                np.vstack([x[None, :], Z[:n_rec - 1, :nx]])[first:])
                     fill_inputs(U[0])
                     Zx = Z[:k_ok, :nx].copy()  # rows are views of this fresh array
                     ts.extend(times[1:k_ok + 1])
@@ -401,13 +428,9 @@ class Simulator:
                 event = None
             if armed is None:  # the run starts or a mode was just entered
                 armed = armed_mask(g_start, rt.directions, opts.guard_zero_tol)
-                tol = opts.guard_zero_tol
-                for i, (gv, d) in enumerate(zip(g_start.tolist(), rt.direction_list,
-                                                strict=True)):
-                    if rt.guards[i].fire_on_entry and (d < 0 and gv < -tol or
-                                                       d > 0 and gv > tol):
-                        event = (0.0, i, x.copy())
-                        break
+                i_entry = self._fires_on_entry(rt, g_start, opts)
+                if i_entry is not None:
+                    event = (0.0, i_entry, x.copy())
             if armed.all():
                 off, can = 0.0, armed
             else:  # a disarmed guard fires when it leaves the zero band on its triggered side
@@ -517,9 +540,26 @@ class Simulator:
         return x1, g0, g1
 
     @staticmethod
+    def _fires_on_entry(rt: _ModeRuntime, g: np.ndarray, opts: RunOptions) -> int | None:
+        """The first ``fire_on_entry`` guard already past zero at a segment's start, or
+        ``None``."""
+        tol = opts.guard_zero_tol
+        for i, (gv, d) in enumerate(zip(g.tolist(), rt.direction_list, strict=True)):
+            if rt.guards[i].fire_on_entry and (d < 0 and gv < -tol or d > 0 and gv > tol):
+                return i
+        return None
+
+    @staticmethod
     def _project(rt: _ModeRuntime, x: np.ndarray, t: float) -> np.ndarray:
         try:
-            if rt.fast_project is not None:
+            xp = None
+            if rt.zero_step_projects:
+                xp = rt.stepper.step(x, rt.u_zero, 0.0)[0]
+                if not math.isfinite(float(xp.sum())):  # e.g. non-finite dynamics at x
+                    xp = None
+            if xp is not None:
+                pass
+            elif rt.fast_project is not None:
                 xp = rt.fast_project(x)[0]
             elif isinstance(rt.mode.project, ca.Function):
                 xp = rt.mode.project.call([ca.DM(x)])[0].full().reshape(-1)
@@ -578,15 +618,15 @@ def _batch_law(controller) -> tuple[CompiledController, float] | None:
     return controller.compiled_law()
 
 
-#: Batch lengths above 8 are multiples of this.
-BATCH_GRAIN = 8
+#: Batch lengths above this are multiples of it.
+BATCH_GRAIN = 4
 
 
 def _batch_size(n_avail: int, batch: int) -> int:
     """Length of the batch Function for ``n_avail`` usable periods: ``batch``; below it the
-    smallest power of two >= ``n_avail`` up to 8, then the smallest multiple of 8.  Few
-    distinct lengths (their batch Functions are reused) and one call per stretch; the periods
-    past ``n_avail`` (at most 7) are discarded."""
+    smallest power of two >= ``n_avail`` up to 4, then the smallest multiple of 4
+    (``BATCH_GRAIN``).  Few distinct lengths (their batch Functions are reused) and one call
+    per stretch; the periods past ``n_avail`` (at most 3) are discarded."""
     if n_avail >= batch:
         return batch
     if n_avail <= BATCH_GRAIN:

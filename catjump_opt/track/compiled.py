@@ -445,6 +445,7 @@ class CompiledOpenLoop(SwitchedController):
         self.tau_max = reference.tau_max
         self._chunks: list[tuple] = []
         self.t_last = 0.0  # time of the last evaluation [s]
+        self._ends = np.array([p.t_start + p.duration for p in reference.phases[:-1]])
 
     def __call__(self, t: float, x: np.ndarray, mode: str) -> np.ndarray:
         u, sat = self._fast(t, x)
@@ -454,6 +455,12 @@ class CompiledOpenLoop(SwitchedController):
 
     def compiled_law(self) -> tuple[CompiledController, float]:
         return self.controller, 0.0
+
+    def batch_horizon(self) -> float:
+        """The next phase end of the reference after the last evaluation, plus 1 ms (the
+        events happen near them); ``inf`` after the last one."""
+        i = int(np.searchsorted(self._ends, self.t_last, side="right"))
+        return float(self._ends[i]) + 1e-3 if i < self._ends.size else math.inf
 
     def record_batch(self, t: np.ndarray, x: np.ndarray) -> None:
         self._chunks.append(("batch", t, x))

@@ -45,7 +45,9 @@ CONTROLLERS = ("open-loop", "feedforward", "tvlqr", "ilc")
 
 
 #: Default integration step [s] per integrator.
-DEFAULT_STEP = {"rosw": 1e-3, "rk4": 5e-4}
+DEFAULT_STEP = {"rosw": 1e-3, "rk4": 5e-4, "cvodes": 1e-3}
+#: CVODES tolerances of ``RunSettings(integrator="cvodes")`` (the reference integration).
+CVODES_TOL = 1e-11
 
 
 @dataclass(frozen=True)
@@ -62,10 +64,12 @@ class RunSettings:
         robot's joint friction).  The controller is re-evaluated at the start of every step
         (and after every event), so the step is also the control period when it is shorter
         than ``control_dt``.
-    integrator : {"rosw", "rk4"}
+    integrator : {"rosw", "rk4", "cvodes"}
         ``"rosw"`` (default): the Rosenbrock-W method of :mod:`catjump_opt.sim.integrators`,
         linearly implicit in the joint friction; ``"rk4"``: classical RK4 (the previous
-        default).  Either is fused with the projection and the guards.
+        default).  Either is fused with the projection and the guards.  ``"cvodes"``: SUNDIALS
+        BDF with tolerances ``CVODES_TOL`` (1e-11), the reference integration for accuracy
+        checks (~0.1x real time; never JIT-compiled).
     t_extra : float
         Simulated time after the end of the reference [s].
     penetration_tol : float
@@ -126,6 +130,8 @@ class RunSettings:
         return self.max_step if self.max_step is not None else DEFAULT_STEP[self.integrator]
 
     def integrator_options(self) -> IntegratorOptions:
+        if self.integrator == "cvodes":
+            return IntegratorOptions(method="cvodes", abstol=CVODES_TOL, reltol=CVODES_TOL)
         return IntegratorOptions(method=self.integrator, jit=self.jit,
                                  jit_flags=tuple(self.jit_flags))
 

@@ -23,6 +23,7 @@ from catjump_opt.params import Environment, RobotParams
 from catjump_opt.sim import ControlSchedule, IntegratorOptions, RunOptions, Simulator
 from catjump_opt.sim.robot import build_robot_hybrid
 from catjump_opt.track.results import write_simulation_csv
+from catjump_opt.track.runner import RunSettings
 
 #: Minimal-coordinate state ``[x_b, y_b, th_b, joints(6); velocities(9)]`` after the kick.
 AFTER_KICK = np.array([
@@ -65,9 +66,12 @@ def write_synthetic_run(out: str | Path, land_duration: float = 0.04,
         w = min(t / t_total, 1.0)
         return (1 - w) * TORQUE_START + w * TORQUE_END
 
-    sim = Simulator(hy.system, IntegratorOptions(method="rk4"))
+    # the tracking runs' default integrator and step, so that an open-loop replay on the
+    # nominal plant reproduces the run (the test of solver/simulator agreement)
+    settings = RunSettings()
+    sim = Simulator(hy.system, IntegratorOptions(method=settings.integrator))
     res = sim.run(x0, "flight", (0.0, t_total), ctrl, ControlSchedule.continuous(1e-3),
-                  options=RunOptions(max_step=5e-4))
+                  options=RunOptions(max_step=settings.step))
     touch = [e for e in res.events if e.mode_after == "F:roof"]
     if not touch:
         raise CatjumpError("synthetic landing: the fore toe did not land on the roof")
