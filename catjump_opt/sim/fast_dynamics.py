@@ -130,7 +130,7 @@ def forward_dynamics_sx(model: RobotModel, mode: ContactMode,
     c = ca.vertcat(-model.dJb_dq(q, dq), ca.SX.zeros(J.shape[0] - 3, 1))
     ddq, lam = kernels(model.M(q), J, f, c)
     return ca.Function(f"fd_sx_{mode.ident}", [q, dq, tau], [ddq, lam[:3], lam[3:]],
-                       ["q", "dq", "tau"], ["ddq", "lam_b", "lam_v"])
+                       ["q", "dq", "tau"], ["ddq", "lam_b", "lam_v"], {"cse": True})
 
 
 def impact_sx(model: RobotModel, mode_after: ContactMode,
@@ -145,7 +145,8 @@ def impact_sx(model: RobotModel, mode_after: ContactMode,
     J = _jacobian(model, mode_after, q)
     M = model.M(q)
     dqp, Lam = kernels(M, J, M @ dqm, ca.SX.zeros(J.shape[0], 1))
-    return ca.Function(f"impact_sx_{mode_after.ident}", [q, dqm], [dqp, Lam[:3], Lam[3:]])
+    return ca.Function(f"impact_sx_{mode_after.ident}", [q, dqm], [dqp, Lam[:3], Lam[3:]],
+                       {"cse": True})
 
 
 def projection_sx(model: RobotModel, mode: ContactMode, residual, n_iter: int = 1,
@@ -166,7 +167,7 @@ def projection_sx(model: RobotModel, mode: ContactMode, residual, n_iter: int = 
     J = _jacobian(model, mode, q)
     M = model.M(q)
     dq, _ = kernels(M, J, M @ dq, ca.SX.zeros(J.shape[0], 1))
-    return ca.Function(f"project_sx_{mode.ident}", [x], [ca.vertcat(q, dq)])
+    return ca.Function(f"project_sx_{mode.ident}", [x], [ca.vertcat(q, dq)], {"cse": True})
 
 
 def friction_solve_sx(model: RobotModel, mode: ContactMode,

@@ -6,7 +6,8 @@ once) and :meth:`Simulator.run` integrates step by step:
 1. The step ends at the earliest of: the final time, the next control sample (ZOH) or the
    internal step (continuous), ``max_step``, the next disturbance switch.
 2. One CasADi call integrates the step (``u`` held) and returns the guards at its end.
-3. A guard whose sign changed in its direction is located by Illinois/bisection on the step
+3. A guard whose sign changed in its direction is located by regula falsi (Anderson-Bjorck,
+   bisection safeguard) on the step
    re-integrated from its start (:mod:`catjump_opt.sim.events`) to ``event_tol`` seconds; the
    earliest located guard wins; its reset is applied and the mode switched.
 4. Otherwise the mode's projection (if any) is applied and the step accepted.
