@@ -230,6 +230,8 @@ class Simulator:
                      and (schedule.kind == "continuous"
                           or (max_step >= period * (1 - 1e-12) and on_grid)))
 
+        # samples in chunks: states and inputs as 2-D blocks (a single sample or a batch);
+        # an input chunk None is one sample whose input is not known yet
         ts: list[float] = []
         xs: list[np.ndarray] = []
         us: list[np.ndarray | None] = []
@@ -239,14 +241,14 @@ class Simulator:
         def record(t: float, xv: np.ndarray, m: str) -> None:
             # every state passed here is a fresh array (stepper outputs are copies)
             ts.append(t)
-            xs.append(xv)
+            xs.append(xv[None, :])
             us.append(None)
             ms.append(m)
 
         def fill_inputs(uv: np.ndarray) -> None:
             i = len(us) - 1
             while i >= 0 and us[i] is None:
-                us[i] = uv
+                us[i] = uv[None, :]
                 i -= 1
 
         def control(t: float, xv: np.ndarray, m: str) -> np.ndarray:
@@ -372,8 +374,9 @@ class Simulator:
                     fill_inputs(U[0])
                     Zx = Z[:k_ok, :nx].copy()  # rows are views of this fresh array
                     ts.extend(times[1:k_ok + 1])
-                    xs.extend(Zx)
-                    us.extend(U[1:k_ok])
+                    xs.append(Zx)
+                    if k_ok > 1:
+                        us.append(U[1:k_ok])
                     us.append(None)
                     ms.extend([rt.mode.name] * k_ok)
                     x = Z[k_ok - 1, :nx].copy()
@@ -507,7 +510,7 @@ class Simulator:
                 break
         fill_inputs(u_ctrl + disturbance(t))
         return SimResult(
-            t=np.array(ts), x=np.array(xs), u=np.array(us), mode=tuple(ms),
+            t=np.array(ts), x=np.vstack(xs), u=np.vstack(us), mode=tuple(ms),
             events=tuple(events), status=status, message=message, n_steps=n_steps,
             n_calls=n_calls, wall_time=time.perf_counter() - wall0,
         )
