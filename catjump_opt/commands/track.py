@@ -52,6 +52,17 @@ def register(sub) -> None:
     jit.add_argument("--no-jit", dest="jit", action="store_false",
                      help="no gcc compilation (default with --runs > 1 or --robustness: every "
                           "seed is a new plant to compile)")
+    p.add_argument("--integrator", choices=("rosw", "rk4", "cvodes"), default="rosw",
+                   help="rosw: Rosenbrock-W, linearly implicit in the joint friction, 1 ms steps "
+                        "(default, fast); rk4: classical RK4, 0.5 ms steps (the previous "
+                        "default); cvodes: BDF with 1e-11 tolerances (reference, slow)")
+    p.add_argument("--max-step", type=float, default=None, metavar="S",
+                   help="integration step = controller period [s] (default: 1 ms for rosw and "
+                        "cvodes, 0.5 ms for rk4)")
+    p.add_argument("--substeps", type=int, default=None, metavar="N",
+                   help="integrator sub-steps per step (the controller is held over the step); "
+                        "default 2 for rosw (1: ~1.5x faster, ~1 mm landing error from "
+                        "lift-off against CVODES), 1 otherwise")
     p.add_argument("--no-plots", action="store_true")
     p.set_defaults(func=run)
 
@@ -120,13 +131,18 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     jit = args.jit if args.jit is not None else (args.runs == 1 and not args.robustness)
-    settings = RunSettings(jit=bool(jit), compiled=not args.python_controller)
+    if args.substeps is not None and args.substeps < 1:
+        raise ConfigError("--substeps", f"must be >= 1, got {args.substeps}")
+    settings = RunSettings(jit=bool(jit), compiled=not args.python_controller,
+                           integrator=args.integrator, max_step=args.max_step,
+                           substeps=args.substeps)
     session = TrackSession.load(args.run_dir, weights, settings, start_phase=args.start_phase)
     if args.robustness:
         return _robustness(args, session, out, t0)
     report: dict = {"run_dir": str(args.run_dir), "controller": args.controller,
                     "start_phase": args.start_phase, "compiled": settings.compiled,
-                    "jit": settings.jit,
+                    "jit": settings.jit, "integrator": settings.integrator,
+                    "step_s": settings.step, "substeps": settings.n_substeps,
                     "plant": plant.__dict__, "weights": weights.__dict__}
     if args.controller == "ilc":
         hist, last = session.ilc(plant, ILCOptions(gain=args.ilc_gain, trials=args.trials))

@@ -46,6 +46,8 @@ CONTROLLERS = ("open-loop", "feedforward", "tvlqr", "ilc")
 
 #: Default integration step [s] per integrator.
 DEFAULT_STEP = {"rosw": 1e-3, "rk4": 5e-4, "cvodes": 1e-3}
+#: Default integrator sub-steps per step.
+DEFAULT_SUBSTEPS = {"rosw": 2}
 #: CVODES tolerances of ``RunSettings(integrator="cvodes")`` (the reference integration).
 CVODES_TOL = 1e-11
 
@@ -64,6 +66,16 @@ class RunSettings:
         robot's joint friction).  The controller is re-evaluated at the start of every step
         (and after every event), so the step is also the control period when it is shorter
         than ``control_dt``.
+    jit_flags : tuple of str
+        gcc flags of the JIT-compiled steps (the machine that runs them builds them).
+    n_projection_iter : int
+        Gauss-Newton position iterations of the per-step constraint projection
+        (:func:`~catjump_opt.sim.robot.build_robot_hybrid`; 0 skips the position step: ~7 %
+        faster but lets the position drift reach ~4e-6 over a jump, so 1 is kept).
+    substeps : int or None
+        Integrator sub-steps per step (``IntegratorOptions.n_substeps``; the controller is
+        still evaluated once per step); ``None``: ``DEFAULT_SUBSTEPS`` (2 for ``"rosw"``: two
+        0.5 ms sub-steps per 1 ms control period, 1 otherwise).
     integrator : {"rosw", "rk4", "cvodes"}
         ``"rosw"`` (default): the Rosenbrock-W method of :mod:`catjump_opt.sim.integrators`,
         linearly implicit in the joint friction; ``"rk4"``: classical RK4 (the previous
@@ -108,11 +120,16 @@ class RunSettings:
     integrator: str = "rosw"
     jit_flags: tuple = ("-O3", "-march=native")
     n_projection_iter: int = 1
+    substeps: int | None = None
 
     def __post_init__(self) -> None:
         if self.integrator not in DEFAULT_STEP:
             raise ConfigError("integrator", f"expected one of {tuple(DEFAULT_STEP)}, "
                               f"got {self.integrator!r}")
+        if self.substeps is not None and (isinstance(self.substeps, bool)
+                                          or not isinstance(self.substeps, int)
+                                          or self.substeps < 1):
+            raise ConfigError("substeps", f"must be an integer >= 1, got {self.substeps!r}")
         for k in ("control_dt", "max_step", "penetration_tol"):
             v = getattr(self, k)
             if v is None and k == "max_step":
@@ -125,6 +142,12 @@ class RunSettings:
             raise ConfigError("t_extra", f"must be >= 0 s, got {self.t_extra!r}")
 
     @property
+    def n_substeps(self) -> int:
+        """Integrator sub-steps per step (``substeps`` or the integrator's default)."""
+        return self.substeps if self.substeps is not None else \
+            DEFAULT_SUBSTEPS.get(self.integrator, 1)
+
+    @property
     def step(self) -> float:
         """The integration step [s] (``max_step`` or the integrator's default)."""
         return self.max_step if self.max_step is not None else DEFAULT_STEP[self.integrator]
@@ -132,7 +155,7 @@ class RunSettings:
     def integrator_options(self) -> IntegratorOptions:
         if self.integrator == "cvodes":
             return IntegratorOptions(method="cvodes", abstol=CVODES_TOL, reltol=CVODES_TOL)
-        return IntegratorOptions(method=self.integrator, jit=self.jit,
+        return IntegratorOptions(method=self.integrator, jit=self.jit, n_substeps=self.n_substeps,
                                  jit_flags=tuple(self.jit_flags))
 
 

@@ -69,7 +69,8 @@ def write_synthetic_run(out: str | Path, land_duration: float = 0.04,
     # the tracking runs' default integrator and step, so that an open-loop replay on the
     # nominal plant reproduces the run (the test of solver/simulator agreement)
     settings = RunSettings()
-    sim = Simulator(hy.system, IntegratorOptions(method=settings.integrator))
+    sim = Simulator(hy.system, IntegratorOptions(method=settings.integrator,
+                                                 n_substeps=settings.n_substeps))
     res = sim.run(x0, "flight", (0.0, t_total), ctrl, ControlSchedule.continuous(1e-3),
                   options=RunOptions(max_step=settings.step))
     touch = [e for e in res.events if e.mode_after == "F:roof"]
