@@ -6,7 +6,8 @@ once) and :meth:`Simulator.run` integrates step by step:
 1. The step ends at the earliest of: the final time, the next control sample (ZOH) or the
    internal step (continuous), ``max_step``, the next disturbance switch.
 2. One CasADi call integrates the step (``u`` held) and returns the guards at its end.
-3. A guard whose sign changed in its direction is located by Illinois/bisection on the step
+3. A guard whose sign changed in its direction is located by regula falsi (Anderson-Bjorck,
+   bisection safeguard) on the step
    re-integrated from its start (:mod:`catjump_opt.sim.events`) to ``event_tol`` seconds; the
    earliest located guard wins; its reset is applied and the mode switched.
 4. Otherwise the mode's projection (if any) is applied and the step accepted.
@@ -40,7 +41,7 @@ from catjump_opt.sim.control import (
 )
 from catjump_opt.sim.disturbance import NoDisturbance
 from catjump_opt.sim.events import armed_mask, crossed_any, locate_root, scan_batch
-from catjump_opt.sim.integrators import IntegratorOptions, Stepper, stack_guards
+from catjump_opt.sim.integrators import FastCall, IntegratorOptions, Stepper, stack_guards
 from catjump_opt.sim.result import SimEvent, SimResult
 from catjump_opt.sim.system import Guard, HybridSystem, Mode, Reset
 
@@ -109,8 +110,15 @@ class _ModeRuntime:
         stacked = stack_guards(self.guards, nx, nu, mode.name)
         self.python_guards = bool(self.guards) and stacked is None
         proj = mode.project if isinstance(mode.project, ca.Function) else None
-        self.stepper = Stepper(mode.dynamics, stacked, options, mode.name, proj)
+        self.stepper = Stepper(mode.dynamics, stacked, options, mode.name, proj, mode.stiff)
         self.python_project = mode.project is not None and proj is None
+        try:  # the projection after resets, without DM conversions
+            self.fast_project = FastCall(proj) if proj is not None else None
+        except ValueError:  # pragma: no cover - sparse outputs
+            self.fast_project = None
+        # the fused schemes' step of length 0 is the projection, in the (compiled) step
+        self.zero_step_projects = proj is not None and options.method in ("rk4", "rosw")
+        self.u_zero = np.zeros(nu)
 
     def guard_values(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         if self.python_guards:
@@ -222,6 +230,8 @@ class Simulator:
                      and (schedule.kind == "continuous"
                           or (max_step >= period * (1 - 1e-12) and on_grid)))
 
+        # samples in chunks: states and inputs as 2-D blocks (a single sample or a batch);
+        # an input chunk None is one sample whose input is not known yet
         ts: list[float] = []
         xs: list[np.ndarray] = []
         us: list[np.ndarray | None] = []
@@ -231,14 +241,14 @@ class Simulator:
         def record(t: float, xv: np.ndarray, m: str) -> None:
             # every state passed here is a fresh array (stepper outputs are copies)
             ts.append(t)
-            xs.append(xv)
+            xs.append(xv[None, :])
             us.append(None)
             ms.append(m)
 
         def fill_inputs(uv: np.ndarray) -> None:
             i = len(us) - 1
             while i >= 0 and us[i] is None:
-                us[i] = uv
+                us[i] = uv[None, :]
                 i -= 1
 
         def control(t: float, xv: np.ndarray, m: str) -> np.ndarray:
@@ -261,9 +271,22 @@ class Simulator:
         n_steps = n_calls = 0
         span_eps = 1e-12 * max(1.0, abs(tf))
         no_batch_at = math.nan  # start of a period the batch found an event in
+        pending = None  # (t, u, d, x_end, g_start, g_end, h) of that period, from the batch
         while t < tf - span_eps:
             law = None
-            if (use_batch and armed is not None and g_prev is not None and t != no_batch_at
+            entry = False  # a batch from the first period of a mode segment
+            if (use_batch and armed is None and g_prev is None and pending is None
+                    and schedule.kind == "continuous" and t != no_batch_at
+                    and isinstance(controller, SwitchedController)
+                    and not rt.python_guards and not rt.python_project):
+                # the Python call that picks the law of the segment, then a batch that starts
+                # with that same evaluation (its arming and entry tests as the single path's)
+                if not fresh:
+                    u_ctrl = control(t, x, rt.mode.name)
+                    law_called, fresh = True, True
+                law = _batch_law(controller)
+                entry = law is not None
+            elif (use_batch and armed is not None and g_prev is not None and t != no_batch_at
                     and not rt.python_guards and not rt.python_project and law_called):
                 law = _batch_law(controller)
             n_avail = 0
@@ -271,7 +294,7 @@ class Simulator:
                 if t >= t0 + k_tick * period - span_eps:
                     n_avail = math.floor((tf - t) / period + 1e-9)
                     h_b = period
-            elif law is not None and not fresh:  # continuous: steps of max_step from t
+            elif law is not None and (not fresh or entry):  # continuous: steps of max_step
                 # the step ends exactly as the single-step path would put them (t += h)
                 limit = tf
                 if breaks.size:
@@ -279,9 +302,15 @@ class Simulator:
                     if j < breaks.size:
                         limit = min(limit, float(breaks[j]))
                 h_b = max_step
+                n_cap = opts.batch
+                if isinstance(controller, SwitchedController):  # no longer than needed below
+                    horizon = controller.batch_horizon()
+                    if t < horizon < math.inf:
+                        n_cap = min(n_cap, math.ceil((horizon - t) / h_b - 1e-9) + 1)
                 times = [t]
-                while len(times) <= opts.batch:
-                    tn = times[-1] + h_b
+                tn = t
+                for _ in range(n_cap):
+                    tn = tn + h_b
                     if tn > limit:
                         break
                     times.append(tn)
@@ -309,69 +338,103 @@ class Simulator:
                 ng = rt.stepper.n_guards
                 try:
                     Z, U, G0, G1 = rt.stepper.batch(fn.dense, K)(
-                        np.r_[x, t - t_org], h_b, D.ravel(order="F"))
+                        np.append(x, t - t_org), h_b, D.ravel(order="F"))
                     Z, U = Z.reshape(K, nx + 1)[:n_use], U.reshape(K, nu)[:n_use]
                     G0, G1 = G0.reshape(K, ng)[:n_use], G1.reshape(K, ng)[:n_use]
-                    k_ok = scan_batch(Z, G0, G1, g_prev, armed, rt.directions,
-                                       opts.max_state_norm, opts.guard_zero_tol)
+                    armed_b, g_prev_b = armed, g_prev
+                    if entry:  # the single path's tests at a segment's first step
+                        armed_b = armed_mask(G0[0], rt.directions, opts.guard_zero_tol)
+                        g_prev_b = G0[0]  # no input jump before the first step
+                    if entry and self._fires_on_entry(rt, G0[0], opts) is not None:
+                        k_ok = 0
+                    else:
+                        k_ok = scan_batch(Z, G0, G1, g_prev_b, armed_b, rt.directions,
+                                          opts.max_state_norm, opts.guard_zero_tol)
+                    computed = True
                 except RuntimeError:  # redo period by period, which reports t and mode
-                    k_ok = 0
+                    k_ok, computed = 0, False
                 n_calls += 1
                 if k_ok < n_use:
-                    no_batch_at = times[k_ok]  # redo that period singly
+                    no_batch_at = times[k_ok]  # handle that period by the single-step path
+                    if computed and (k_ok > 0 or entry) and schedule.kind == "continuous":
+                        # ... with the batch's values for it (the same law, input and step)
+                        pending = (times[k_ok], U[k_ok].copy(), D[:, k_ok].copy(),
+                                   Z[k_ok, :nx].copy(), G0[k_ok].copy(), G1[k_ok].copy(), h_b)
                 if k_ok > 0:
+                    armed, g_prev = armed_b, g_prev_b
+                    fresh = False
                     if isinstance(controller, SwitchedController):
-                        controller.record_batch(
-                            np.array(times[:k_ok]),
-                            np.vstack([x[None, :], Z[:k_ok - 1, :nx]]))
+                        # the evaluations of the batch (the entry one was the Python call)
+                        n_rec = k_ok + (pending is not None)
+                        first = 1 if entry else 0
+                        if n_rec > first:
+                            controller.record_batch(
+                                np.array(times[first:n_rec]),
+                                np.vstack([x[None, :], Z[:n_rec - 1, :nx]])[first:])
                     fill_inputs(U[0])
                     Zx = Z[:k_ok, :nx].copy()  # rows are views of this fresh array
                     ts.extend(times[1:k_ok + 1])
-                    xs.extend(Zx)
-                    us.extend(U[1:k_ok])
+                    xs.append(Zx)
+                    if k_ok > 1:
+                        us.append(U[1:k_ok])
                     us.append(None)
                     ms.extend([rt.mode.name] * k_ok)
                     x = Z[k_ok - 1, :nx].copy()
                     t = ts[-1]
                     g_prev = G1[k_ok - 1].copy()
-                    armed = armed | np.logical_or.reduce(
-                        armed_mask(G1[:k_ok].T, rt.directions[:, None], opts.guard_zero_tol),
-                        axis=1)
+                    if not armed.all():
+                        armed = armed | np.logical_or.reduce(
+                            armed_mask(G1[:k_ok].T, rt.directions[:, None],
+                                       opts.guard_zero_tol), axis=1)
                     u_ctrl = U[k_ok - 1] - D[:, k_ok - 1]
                     if schedule.kind == "zoh":
                         k_tick += k_ok
                     n_steps += k_ok
                     continue
-            if schedule.kind == "continuous" and not fresh:
-                u_ctrl = control(t, x, rt.mode.name)
-                law_called = True
-            elif schedule.kind == "zoh" and t >= t0 + k_tick * schedule.period - span_eps:
-                u_ctrl = control(t, x, rt.mode.name)
-                law_called = True
-                k_tick = int(math.floor((t - t0) / schedule.period + 1e-9)) + 1
-            fresh = False
-            t_next = min(tf, t + max_step)
-            if schedule.kind == "zoh":
-                t_next = min(t_next, t0 + k_tick * schedule.period)
-            if breaks.size:
-                j = np.searchsorted(breaks, t + span_eps, side="right")
-                if j < breaks.size:
-                    t_next = min(t_next, float(breaks[j]))
-            h = t_next - t
-            u = u_ctrl + disturbance(t) if disturbed else u_ctrl
-            fill_inputs(u)
-            x1, g_start, g1 = self._step(rt, x, u, h, t, opts)
-            n_calls += 1
-            event = None
+            if pending is not None and pending[0] == t:
+                # the period a batch stopped at: its law evaluation, step and guards are known
+                _, u, d_k, x1, g_start, g1, h = pending
+                pending = None
+                u_ctrl = u - d_k
+                law_called, fresh = True, False
+                t_next = t + h
+                fill_inputs(u)
+                self._check_state(x1, t_next, rt.mode.name, opts)
+                if g1.size and not math.isfinite(float(g1.sum())):
+                    raise SimulationError(f"non-finite guard value at t={t_next:.9g} s in mode "
+                                          f"{rt.mode.name!r}")
+                event = None
+                recomputed = False
+            else:
+                pending = None
+                recomputed = True
+                if schedule.kind == "continuous" and not fresh:
+                    u_ctrl = control(t, x, rt.mode.name)
+                    law_called = True
+                elif schedule.kind == "zoh" and t >= t0 + k_tick * schedule.period - span_eps:
+                    u_ctrl = control(t, x, rt.mode.name)
+                    law_called = True
+                    k_tick = int(math.floor((t - t0) / schedule.period + 1e-9)) + 1
+            if recomputed:
+                fresh = False
+                t_next = min(tf, t + max_step)
+                if schedule.kind == "zoh":
+                    t_next = min(t_next, t0 + k_tick * schedule.period)
+                if breaks.size:
+                    j = np.searchsorted(breaks, t + span_eps, side="right")
+                    if j < breaks.size:
+                        t_next = min(t_next, float(breaks[j]))
+                h = t_next - t
+                u = u_ctrl + disturbance(t) if disturbed else u_ctrl
+                fill_inputs(u)
+                x1, g_start, g1 = self._step(rt, x, u, h, t, opts)
+                n_calls += 1
+                event = None
             if armed is None:  # the run starts or a mode was just entered
                 armed = armed_mask(g_start, rt.directions, opts.guard_zero_tol)
-                tol = opts.guard_zero_tol
-                for i, (gv, d) in enumerate(zip(g_start.tolist(), rt.direction_list,
-                                                strict=True)):
-                    if rt.guards[i].fire_on_entry and (d < 0 and gv < -tol or
-                                                       d > 0 and gv > tol):
-                        event = (0.0, i, x.copy())
-                        break
+                i_entry = self._fires_on_entry(rt, g_start, opts)
+                if i_entry is not None:
+                    event = (0.0, i_entry, x.copy())
             if armed.all():
                 off, can = 0.0, armed
             else:  # a disarmed guard fires when it leaves the zero band on its triggered side
@@ -388,10 +451,11 @@ class Simulator:
                          if can[i]]
                 if len(fired):
                     offs = np.broadcast_to(off, g1.shape)
-                    s_best, i_best, n_loc = self._locate(rt, x, u, h, g_start + offs,
-                                                         g1 + offs, fired, t, opts, offs)
-                    xe, _, _ = self._step(rt, x, u, s_best, t, opts)
-                    n_calls += n_loc + 1
+                    s_best, i_best, n_loc, xe = self._locate(rt, x, u, h, g_start + offs,
+                                                             g1 + offs, fired, t, opts, offs)
+                    if xe is None:  # the bracket's end stayed at the full step
+                        xe = x1.copy()
+                    n_calls += n_loc
                     event = (s_best, i_best, xe)
             if event is not None:
                 s_best, i_best, xe = event
@@ -446,7 +510,7 @@ class Simulator:
                 break
         fill_inputs(u_ctrl + disturbance(t))
         return SimResult(
-            t=np.array(ts), x=np.array(xs), u=np.array(us), mode=tuple(ms),
+            t=np.array(ts), x=np.vstack(xs), u=np.vstack(us), mode=tuple(ms),
             events=tuple(events), status=status, message=message, n_steps=n_steps,
             n_calls=n_calls, wall_time=time.perf_counter() - wall0,
         )
@@ -480,9 +544,28 @@ class Simulator:
         return x1, g0, g1
 
     @staticmethod
+    def _fires_on_entry(rt: _ModeRuntime, g: np.ndarray, opts: RunOptions) -> int | None:
+        """The first ``fire_on_entry`` guard already past zero at a segment's start, or
+        ``None``."""
+        tol = opts.guard_zero_tol
+        for i, (gv, d) in enumerate(zip(g.tolist(), rt.direction_list, strict=True)):
+            if rt.guards[i].fire_on_entry and (d < 0 and gv < -tol or d > 0 and gv > tol):
+                return i
+        return None
+
+    @staticmethod
     def _project(rt: _ModeRuntime, x: np.ndarray, t: float) -> np.ndarray:
         try:
-            if isinstance(rt.mode.project, ca.Function):
+            xp = None
+            if rt.zero_step_projects:
+                xp = rt.stepper.step(x, rt.u_zero, 0.0)[0]
+                if not math.isfinite(float(xp.sum())):  # e.g. non-finite dynamics at x
+                    xp = None
+            if xp is not None:
+                pass
+            elif rt.fast_project is not None:
+                xp = rt.fast_project(x)[0]
+            elif isinstance(rt.mode.project, ca.Function):
                 xp = rt.mode.project.call([ca.DM(x)])[0].full().reshape(-1)
             else:
                 xp = np.asarray(rt.mode.project(x), dtype=float).reshape(-1)
@@ -496,12 +579,20 @@ class Simulator:
 
     def _locate(self, rt: _ModeRuntime, x: np.ndarray, u: np.ndarray, h: float,
                 g0: np.ndarray, g1: np.ndarray, fired, t: float,
-                opts: RunOptions, off: np.ndarray) -> tuple[float, int, int]:
-        """Earliest root among the fired guards; ``g0, g1`` already include ``off``."""
+                opts: RunOptions, off: np.ndarray) -> tuple[float, int, int, np.ndarray | None]:
+        """Earliest root among the fired guards; ``g0, g1`` already include ``off``.
+
+        Returns ``(s, guard index, evaluations, state at s)``; the state is that of the
+        evaluation at ``s`` (the step re-integrated over ``s``), ``None`` only if ``s`` is the
+        full step (not re-evaluated here).
+        """
         best_s, best_i, n_total = math.inf, -1, 0
+        states: dict[float, np.ndarray] = {}
         for i in fired:
             def g_of_s(s: float, i: int = int(i)) -> float:
-                return float(self._step(rt, x, u, s, t, opts)[2][i]) + float(off[i])
+                xs, _, gs = self._step(rt, x, u, s, t, opts)
+                states[s] = xs
+                return float(gs[i]) + float(off[i])
 
             s_hi = h
             # only search below the best time found so far
@@ -521,7 +612,7 @@ class Simulator:
         if best_i < 0:  # pragma: no cover - fired guards always bracket
             raise SimulationError(f"event location failed at t={t:.9g} s in mode "
                                   f"{rt.mode.name!r}")
-        return best_s, best_i, n_total
+        return best_s, best_i, n_total, states.get(best_s)
 
 
 def _batch_law(controller) -> tuple[CompiledController, float] | None:
@@ -531,15 +622,27 @@ def _batch_law(controller) -> tuple[CompiledController, float] | None:
     return controller.compiled_law()
 
 
+#: Batch lengths above this are multiples of it.
+BATCH_GRAIN = 4
+
+
 def _batch_size(n_avail: int, batch: int) -> int:
-    """Length of the batch Function for ``n_avail`` usable periods: ``batch``, or the
-    smallest power of two >= ``n_avail`` below it.  Few distinct lengths (their compiled batch
-    Functions are reused) and one call per stretch; the periods past ``n_avail`` are
-    discarded (one call costs more than the few periods it wastes)."""
+    """Length of the batch Function for ``n_avail`` usable periods: ``batch``; below it the
+    smallest power of two >= ``n_avail`` up to 4, then the smallest multiple of 4
+    (``BATCH_GRAIN``).  Few distinct lengths (their batch Functions are reused) and one call
+    per stretch; the periods past ``n_avail`` (at most 3) are discarded."""
     if n_avail >= batch:
         return batch
-    k = 1 << (int(n_avail - 1).bit_length())
+    if n_avail <= BATCH_GRAIN:
+        k = 1 << (int(n_avail - 1).bit_length())
+    else:
+        k = -(-n_avail // BATCH_GRAIN) * BATCH_GRAIN
     return k if k < batch else batch
+
+
+def batch_lengths(batch: int) -> list[int]:
+    """Every length :func:`_batch_size` can return for ``RunOptions.batch = batch``."""
+    return sorted({_batch_size(n, batch) for n in range(2, batch + 1)}, reverse=True)
 
 
 def simulate(system: HybridSystem, x0: np.ndarray, mode: str, t_span: tuple[float, float],

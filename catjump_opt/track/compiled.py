@@ -39,6 +39,7 @@ from catjump_opt.model.contact import surface_normal
 from catjump_opt.model.coordinates import redundant_to_minimal
 from catjump_opt.sim.control import CompiledController, SwitchedController
 from catjump_opt.sim.fast_dynamics import chol, chol_solve
+from catjump_opt.sim.hybrid import batch_lengths
 from catjump_opt.sim.integrators import FastCall
 from catjump_opt.track.controller import SensorNoise, TrackerOptions
 from catjump_opt.track.reference import PhaseReference, Reference, view_indices
@@ -48,12 +49,15 @@ NDX = 18
 #: ``info`` layout: phase offset (0, or 1 for the next flight's law), grid index k,
 #: state error dx (padded to NDX), reference torque u_ref (6), saturated flag, safeguard flag.
 INFO = 2 + NDX + 6 + 2
+#: gcc flags of the compiled laws (built on the machine that runs them, so ``-march=native``
+#: is safe; ~15 % faster than ``-O2`` alone).
+LAW_FLAGS = ("-O3", "-march=native")
 
 
 def _jit_options(build: str) -> dict:
     return {"jit": True, "compiler": "shell", "jit_temp_suffix": True, "jit_cleanup": True,
             "jit_name": "jit_law",
-            "jit_options": {"flags": ["-O2"], "verbose": False,
+            "jit_options": {"flags": list(LAW_FLAGS), "verbose": False,
                             "directory": os.path.join(build, "")}}
 
 
@@ -313,7 +317,7 @@ class CompiledTracker(SwitchedController):
         self._off = self._advance(t, mode)
         xm = x + self.noise.sample(self._rng, x.size) if self.noise.std > 0 else x
         u, info = self.laws.fast[self.idx](t - self.t_switch, xm)
-        self._chunks.append(("call", self.idx, self._off, np.r_[u, info]))
+        self._chunks.append(("call", self.idx, self._off, np.concatenate((u, info))))
         self.t_last = t
         return u
 
@@ -441,6 +445,7 @@ class CompiledOpenLoop(SwitchedController):
         self.tau_max = reference.tau_max
         self._chunks: list[tuple] = []
         self.t_last = 0.0  # time of the last evaluation [s]
+        self._ends = np.array([p.t_start + p.duration for p in reference.phases[:-1]])
 
     def __call__(self, t: float, x: np.ndarray, mode: str) -> np.ndarray:
         u, sat = self._fast(t, x)
@@ -450,6 +455,12 @@ class CompiledOpenLoop(SwitchedController):
 
     def compiled_law(self) -> tuple[CompiledController, float]:
         return self.controller, 0.0
+
+    def batch_horizon(self) -> float:
+        """The next phase end of the reference after the last evaluation, plus 1 ms (the
+        events happen near them); ``inf`` after the last one."""
+        i = int(np.searchsorted(self._ends, self.t_last, side="right"))
+        return float(self._ends[i]) + 1e-3 if i < self._ends.size else math.inf
 
     def record_batch(self, t: np.ndarray, x: np.ndarray) -> None:
         self._chunks.append(("batch", t, x))
@@ -480,14 +491,8 @@ class CompiledOpenLoop(SwitchedController):
 
 
 def batch_sizes(batch: int) -> list[int]:
-    """The batch lengths the simulator uses (``batch`` and the powers of two below it)."""
-    sizes = [batch] if batch > 1 else []
-    k = 1 << (max(batch - 1, 1).bit_length() - 1)
-    while k >= 2:
-        if k != batch:
-            sizes.append(k)
-        k //= 2
-    return sizes
+    """The batch lengths the simulator uses (:func:`catjump_opt.sim.hybrid.batch_lengths`)."""
+    return batch_lengths(batch) if batch > 1 else []
 
 
 def warm_up(sim, controller, reference: Reference, batch: int, h: float = 5e-4) -> None:
