@@ -1,0 +1,73 @@
+"""``jump.accuracy.momentum_balance``: angular momentum about the pinned toe of a stance.
+
+A push segment integrated with CVODES from the crouch under arbitrary (ramped) torques obeys
+``dL/dt = M_ext`` (gravity and toe-joint friction only; the motors are internal), so the drift
+is at the quadrature level.  A velocity jump planted half-way (what an unresolved collocation
+interval amounts to) shows up as a drift of the size of the jump in ``L``.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from catjump_opt.config import parse_config
+from catjump_opt.jump.accuracy import momentum_balance, toe_momentum_function
+from catjump_opt.jump.problem import build_jump_problem
+from catjump_opt.model.coordinates import redundant_to_pinned
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def push():
+    raw = tomllib.loads((ROOT / "problems" / "wall_roof_jump.toml").read_text())
+    jp = build_jump_problem(parse_config(raw))
+    pm = jp.phase("push")
+    n = pm.n
+    qp, anchor = redundant_to_pinned("R", jp.q0)
+    qp, anchor = np.array(qp).ravel(), np.array(anchor).ravel()
+    a = np.array([0.2, -0.3, 0.1, 1.0, 0.5, -0.8])
+    b = np.array([5.0, -4.0, 2.0, 30.0, -20.0, 15.0])  # N m / s: the torques ramp
+    x = ca.MX.sym("x", 2 * n)
+    t = ca.MX.sym("t")
+    fd = pm.view.forward_dynamics(pm.mode)
+    tau = ca.DM(a) + ca.DM(b) * t
+    ode = {"x": ca.vertcat(x, t), "ode": ca.vertcat(x[n:], fd(x[:n], x[n:], tau, anchor)[0], 1)}
+    grid = np.linspace(0.0, 0.05, 401)
+    F = ca.integrator("F", "cvodes", ode, 0.0, grid[1:], {"abstol": 1e-12, "reltol": 1e-12})
+    xs = np.array(F(x0=np.concatenate([qp, np.zeros(n), [0.0]]))["xf"]).T
+    X = np.vstack([np.concatenate([qp, np.zeros(n)]), xs[:, : 2 * n]])
+    return pm, anchor, grid, X
+
+
+def test_motor_torques_do_not_change_the_momentum(push):
+    pm, anchor, grid, X = push
+    f = toe_momentum_function(pm.view, pm.mode)
+    L0, M0 = (float(v) for v in f(X[0, : pm.n], X[0, pm.n:], anchor))
+    assert L0 == 0.0  # at rest
+    assert M0 > 1.0  # the crouch's centre of mass is ahead of the hind toe: gravity tips it
+
+
+def test_true_motion_balances(push):
+    pm, anchor, grid, X = push
+    L, Lb = momentum_balance(pm.view, pm.mode, grid, X, anchor)
+    assert np.abs(L).max() > 0.05  # the motion is not trivial
+    assert np.abs(L - Lb).max() < 1e-5
+
+
+def test_planted_velocity_jump_is_a_drift(push):
+    pm, anchor, grid, X = push
+    n = pm.n
+    k = len(grid) // 2
+    X2 = X.copy()
+    X2[k:, n + n - 1] += 1.0  # 1 rad/s more on the last coordinate from the middle on
+    L, Lb = momentum_balance(pm.view, pm.mode, grid, X, anchor)
+    L2, Lb2 = momentum_balance(pm.view, pm.mode, grid, X2, anchor)
+    jump = L2[k] - L[k]
+    assert abs(jump) > 1e-3
+    assert (L2 - Lb2)[-1] == pytest.approx(jump, rel=0.05)
