@@ -12,7 +12,8 @@ from catjump_opt.errors import ConfigError
 PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
 
 
-@pytest.mark.parametrize("name", ["wall_roof_jump", "vertical_jump", "roof_direct"])
+@pytest.mark.parametrize("name", ["wall_roof_jump", "vertical_jump", "roof_direct",
+                                  "wall_roof_jump_tracking", "wall_roof_jump_push_rate"])
 def test_shipped_configs_load(name):
     cfg = load_config(PROBLEMS / f"{name}.toml")
     assert cfg.phases[0].contact == "R:floor"

@@ -116,7 +116,7 @@ def integration_errors(problem: JumpProblem, result, substeps: int = 40,
 
 @dataclass(frozen=True)
 class MomentumBalance:
-    """Angular-momentum balance about the pinned toe of one stance phase.
+    """Angular-momentum balance of one phase (about the stance toe; the COM in flight).
 
     Attributes
     ----------
@@ -124,10 +124,12 @@ class MomentumBalance:
     t : ndarray, shape (N,)
         Times of the rows [s].
     L : ndarray, shape (N,)
-        Angular momentum of the robot about the pinned toe, from the rows' state [N·m·s].
+        Angular momentum of the robot from the rows' state [N·m·s]: about the pinned toe in a
+        stance, about the centre of mass in flight.
     L_balance : ndarray, shape (N,)
-        ``L[0]`` plus the integral of the external moment about the toe (gravity and the
-        toe joint's friction, the only external moments there) along the rows [N·m·s].
+        ``L[0]`` plus the integral of the external moment about the same point along the rows
+        (stance: gravity and the toe joint's friction; flight: none, ``L`` is conserved)
+        [N·m·s].
     """
 
     phase: str
@@ -145,13 +147,14 @@ class MomentumBalance:
         return float(np.abs(self.drift).max(initial=0.0))
 
 
-def toe_momentum_function(view, mode) -> ca.Function:
-    """``(q_v, dq_v, p) -> (L, M_ext)`` about the pinned toe of a stance view.
+def momentum_function(view, mode) -> ca.Function:
+    """``(q_v, dq_v, p) -> (L, M_ext)``: angular momentum and external moment of a view.
 
-    ``L = sum_i m_i (r_i - toe) x v_i + J_i omega_i`` and the external moment
-    ``M_ext = sum_i (r_i - toe) x m_i g_vec - V_1 dth_1`` (gravity and the friction of the toe
-    joint; the contact force acts at the toe and has no moment about it).  The motor torques
-    are internal: they cannot change ``L``.
+    Stance (pinned view): about the pinned toe, ``L = sum_i m_i (r_i - toe) x v_i + J_i
+    omega_i`` and ``M_ext = sum_i (r_i - toe) x m_i g_vec - V_1 dth_1`` (gravity and the
+    friction of the toe joint; the contact force acts at the toe and has no moment about it).
+    Flight (minimal view): about the centre of mass, ``M_ext = 0``.  The motor torques are
+    internal: they cannot change ``L``.
     """
     from catjump_opt.model.robot import CHAIN_OFFSET, friction_vector, robot_kinematics
 
@@ -161,30 +164,35 @@ def toe_momentum_function(view, mode) -> ca.Function:
     p = ca.SX.sym("p", view.n_params)
     q = view.to_redundant(qv, p)
     dq = ca.jtimes(q, qv, dqv)
-    o = CHAIN_OFFSET[view.pinned]
-    toe = q[o: o + 2]
     kin = robot_kinematics(q, params)
+    links = [(params.chain(c).m[i], params.chain(c).J[i], kin[c].coms[i], kin[c].phis[i])
+             for c in ("F", "R") for i in range(4)]
+    if view.pinned is not None:
+        o = CHAIN_OFFSET[view.pinned]
+        ref = q[o: o + 2]
+    else:
+        ref = sum(m * r for m, _, r, _ in links) / params.mass
+    vref = ca.jtimes(ref, qv, dqv)
     L = 0
     M = 0
-    for chain in ("F", "R"):
-        c = params.chain(chain)
-        for i in range(4):
-            d = kin[chain].coms[i] - toe
-            v = ca.jtimes(kin[chain].coms[i], qv, dqv)
-            w = ca.jtimes(kin[chain].phis[i], qv, dqv)
-            L += c.m[i] * (d[0] * v[1] - d[1] * v[0]) + c.J[i] * w
-            M += -c.m[i] * params.g * d[0]
-    M -= float(friction_vector(params, mode)[o + 2]) * dq[o + 2]
-    return ca.Function("toe_momentum", [qv, dqv, p], [L, M])
+    for m, J, r, phi in links:
+        d = r - ref
+        v = ca.jtimes(r, qv, dqv) - vref
+        L += m * (d[0] * v[1] - d[1] * v[0]) + J * ca.jtimes(phi, qv, dqv)
+        if view.pinned is not None:
+            M += -m * params.g * d[0]
+    if view.pinned is not None:
+        M -= float(friction_vector(params, mode)[o + 2]) * dq[o + 2]
+    return ca.Function("momentum", [qv, dqv, p], [L, M])
 
 
 def momentum_balance(view, mode, t, x, p) -> tuple[np.ndarray, np.ndarray]:
-    """``(L, L_balance)`` along the rows ``t`` (N,), ``x`` (N, >= 2n) of a stance view.
+    """``(L, L_balance)`` along the rows ``t`` (N,), ``x`` (N, >= 2n) of one phase's view.
 
     The external moment is integrated with the trapezoidal rule between the rows, so pass
     densely sampled rows (e.g. ``result.dense(20)``) for a tight balance.
     """
-    f = toe_momentum_function(view, mode)
+    f = momentum_function(view, mode)
     n = view.n
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float)
@@ -194,21 +202,20 @@ def momentum_balance(view, mode, t, x, p) -> tuple[np.ndarray, np.ndarray]:
     return L, Lb
 
 
-def stance_momentum_balance(problem: JumpProblem, result, n_per_interval: int = 20
-                            ) -> dict[str, MomentumBalance]:
-    """Per stance phase, the angular-momentum balance about the pinned toe.
+def phase_momentum_balance(problem: JumpProblem, result, n_per_interval: int = 20
+                           ) -> dict[str, MomentumBalance]:
+    """Per phase, the angular-momentum balance (:func:`momentum_function`).
 
-    During a stance only gravity (and the toe joint's friction) has a moment about the pinned
-    toe, so ``dL/dt = M_ext`` whatever the motor torques do.  A drift ``L - L_balance``
-    means the collocation "found" angular momentum between its points that the true dynamics
-    cannot supply — the signature of an unresolved stance (the default wall-jump push drifts
-    by about -0.7 N·m·s, see docs/ocp.md).  Rows: ``result.dense(n_per_interval)``.
+    Only gravity (and a stance toe's joint friction) has a moment about the pinned toe of a
+    stance, and nothing about the centre of mass in flight, so ``dL/dt = M_ext`` whatever the
+    motor torques do.  A drift ``L - L_balance`` is angular momentum the collocation "found"
+    between its points that the true dynamics cannot supply — the signature of an unresolved
+    phase (the default wall-jump push drifts by 0.7-1.2 N·m·s, see docs/ocp.md).  Rows:
+    ``result.dense(n_per_interval)``.
     """
     dense = result.dense(n_per_interval)
     out: dict[str, MomentumBalance] = {}
     for pm, spec in zip(problem.phases, problem.spec.phases, strict=True):
-        if pm.view.pinned is None:
-            continue
         seg = dense.segment(pm.name)
         p = np.array([result.params[pm.name][k] for k in spec.p_names], dtype=float)
         L, Lb = momentum_balance(pm.view, pm.mode, seg.t, seg.x, p)

@@ -79,8 +79,9 @@ class JumpSolution:
         """Worst local re-integration defect per phase [rad, m] (:mod:`jump.accuracy`).
 
         Computed once per solution (about 0.4 s for the wall jump); a failed re-integration
-        gives ``nan``.  Also the angular-momentum balance about the pinned toe of every stance
-        (:func:`jump.accuracy.stance_momentum_balance`, ``max_momentum_drift`` [N·m·s]).
+        gives ``nan``.  Also each phase's angular-momentum balance (about the stance toe, or
+        the centre of mass in flight; :func:`jump.accuracy.phase_momentum_balance`,
+        ``max_momentum_drift`` [N·m·s]).
         """
         cached = self.__dict__.get("_resolution")
         if cached is None:
@@ -92,11 +93,11 @@ class JumpSolution:
                          else float("nan") for k, e in errs.items()}
             except Exception as exc:  # noqa: BLE001 - reported, never raised from an export
                 worst = {"error": f"{type(exc).__name__}: {exc}"}
-            from catjump_opt.jump.accuracy import stance_momentum_balance
+            from catjump_opt.jump.accuracy import phase_momentum_balance
 
             try:
                 drift = {k: b.max_drift for k, b in
-                         stance_momentum_balance(self.problem, self.result).items()}
+                         phase_momentum_balance(self.problem, self.result).items()}
             except Exception as exc:  # noqa: BLE001 - reported, never raised from an export
                 drift = {"error": f"{type(exc).__name__}: {exc}"}
             cached = {"max_position_defect": worst,
@@ -105,11 +106,12 @@ class JumpSolution:
                               "state at its start; > 1e-2 means the mesh does not resolve the "
                               "motion there (a simulator will not follow it)",
                       "max_momentum_drift": drift,
-                      "what_momentum": "per stance phase, largest |L - L_balance| [N m s]: the "
-                                       "angular momentum about the pinned toe against its value "
-                                       "from the external moment (gravity, toe-joint friction); "
-                                       "motor torques cannot change it, so a drift is momentum "
-                                       "the mesh invented between its points"}
+                      "what_momentum": "per phase, largest |L - L_balance| [N m s]: the angular "
+                                       "momentum about the stance toe (flight: the centre of "
+                                       "mass) against its value from the external moment "
+                                       "(gravity, toe-joint friction; none in flight); motor "
+                                       "torques cannot change it, so a drift is momentum the "
+                                       "mesh invented between its points"}
             object.__setattr__(self, "_resolution", cached)
         return cached
 

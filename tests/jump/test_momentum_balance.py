@@ -1,4 +1,4 @@
-"""``jump.accuracy.momentum_balance``: angular momentum about the pinned toe of a stance.
+"""``jump.accuracy.momentum_balance``: angular momentum about a stance toe / the flight COM.
 
 A push segment integrated with CVODES from the crouch under arbitrary (ramped) torques obeys
 ``dL/dt = M_ext`` (gravity and toe-joint friction only; the motors are internal), so the drift
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from catjump_opt.config import parse_config
-from catjump_opt.jump.accuracy import momentum_balance, toe_momentum_function
+from catjump_opt.jump.accuracy import momentum_balance, momentum_function
 from catjump_opt.jump.problem import build_jump_problem
 from catjump_opt.model.coordinates import redundant_to_pinned
 
@@ -47,7 +47,7 @@ def push():
 
 def test_motor_torques_do_not_change_the_momentum(push):
     pm, anchor, grid, X = push
-    f = toe_momentum_function(pm.view, pm.mode)
+    f = momentum_function(pm.view, pm.mode)
     L0, M0 = (float(v) for v in f(X[0, : pm.n], X[0, pm.n:], anchor))
     assert L0 == 0.0  # at rest
     assert M0 > 1.0  # the crouch's centre of mass is ahead of the hind toe: gravity tips it
@@ -71,3 +71,31 @@ def test_planted_velocity_jump_is_a_drift(push):
     jump = L2[k] - L[k]
     assert abs(jump) > 1e-3
     assert (L2 - Lb2)[-1] == pytest.approx(jump, rel=0.05)
+
+
+def test_flight_conserves_momentum_about_the_com_and_a_jump_breaks_it():
+    raw = tomllib.loads((ROOT / "problems" / "wall_roof_jump.toml").read_text())
+    jp = build_jump_problem(parse_config(raw))
+    pm = jp.phase("flight1")
+    n = pm.n
+    from catjump_opt.model.coordinates import redundant_to_minimal
+
+    q0 = np.array(redundant_to_minimal(jp.q0, jp.config.robot)).ravel()
+    dq0 = np.array([-1.0, 2.0, 0.5, 1.0, -2.0, 0.5, -1.0, 1.5, 0.3])
+    x = ca.MX.sym("x", 2 * n)
+    t = ca.MX.sym("t")
+    fd = pm.view.forward_dynamics(pm.mode)
+    tau = ca.DM([1.0, -0.5, 0.2, 2.0, 1.0, -1.0]) + ca.DM([-5.0, 3.0, 1.0, 4.0, -2.0, 2.0]) * t
+    ode = {"x": ca.vertcat(x, t), "ode": ca.vertcat(x[n:], fd(x[:n], x[n:], tau, [])[0], 1)}
+    grid = np.linspace(0.0, 0.1, 101)
+    F = ca.integrator("F", "cvodes", ode, 0.0, grid[1:], {"abstol": 1e-12, "reltol": 1e-12})
+    xs = np.array(F(x0=np.concatenate([q0, dq0, [0.0]]))["xf"]).T
+    X = np.vstack([np.concatenate([q0, dq0]), xs[:, : 2 * n]])
+    L, Lb = momentum_balance(pm.view, pm.mode, grid, X, [])
+    assert abs(L[0]) > 1e-3
+    np.testing.assert_allclose(Lb, L[0])  # nothing to integrate in flight
+    assert np.abs(L - L[0]).max() < 1e-8  # friction and motors are internal
+    X2 = X.copy()
+    X2[50:, n + 2] += 1.0  # the body angle's rate jumps by 1 rad/s half-way
+    L2, Lb2 = momentum_balance(pm.view, pm.mode, grid, X2, [])
+    assert np.abs(L2 - Lb2).max() > 1e-3
