@@ -39,6 +39,8 @@ DEFAULT_JOINT_LIMITS = {
 DEFAULT_CROUCH = (-1.9, 2.0, -2.4, 1.9, -2.0, 2.4)
 
 OBJECTIVES = ("effort", "time", "weighted")
+#: Contact of the double stance (both toes on the floor), allowed as the first phase only.
+DOUBLE_STANCE = "FR:floor"
 TRANSCRIPTIONS = ("hermite-simpson", "radau")
 
 
@@ -57,7 +59,10 @@ class PhaseConfig:
         Unique phase name (used in outputs).
     contact : str
         ``'flight'`` or ``'<toe>:<surface>'`` with toe ``F``/``R`` and surface
-        ``floor``/``wall``/``roof``: the toe pinned during the phase.
+        ``floor``/``wall``/``roof``: the toe pinned during the phase; or ``'FR:floor'``, the
+        double stance (both toes on the floor, the hind toe pinned, the fore toe held by a
+        contact force until it is released at the phase end), only as the first phase and
+        followed by ``'R:floor'``.
     duration : (float, float)
         Bounds of the phase duration [s].
     intervals : int
@@ -81,8 +86,16 @@ class PhaseConfig:
         return self.contact == "flight"
 
     @property
+    def is_double(self) -> bool:
+        """Both toes on the floor (``'FR:floor'``): the hind toe pinned, the fore toe held."""
+        return self.contact == DOUBLE_STANCE
+
+    @property
     def toe(self) -> str | None:
-        return None if self.is_flight else self.contact.split(":")[0]
+        """The pinned toe (``'R'`` in the double stance)."""
+        if self.is_flight:
+            return None
+        return "R" if self.is_double else self.contact.split(":")[0]
 
     @property
     def surface(self) -> str | None:
@@ -197,7 +210,11 @@ def _phase(entry: Any, i: int) -> PhaseConfig:
     contact = entry.get("contact")
     if not isinstance(contact, str):
         raise ConfigError(f"{path}.contact", f"expected 'flight' or 'TOE:SURFACE', got {contact!r}")
-    if contact != "flight":
+    if contact.startswith("FR:") and contact != DOUBLE_STANCE:
+        raise ConfigError(f"{path}.contact",
+                          f"a double stance is on the floor only ({DOUBLE_STANCE!r}), got "
+                          f"{contact!r}")
+    if contact not in ("flight", DOUBLE_STANCE):
         parts = contact.split(":")
         if len(parts) != 2 or parts[0] not in ("F", "R"):
             raise ConfigError(f"{path}.contact",
@@ -239,7 +256,9 @@ def check_sequence(phases: tuple[PhaseConfig, ...]) -> None:
 
     Rules: at least two phases; the first is a stance on the floor (the robot starts at rest
     on the floor); stance and flight alternate (a stance is left by lift-off, a flight ends by
-    a touchdown impact); the last phase is a stance (the landing).
+    a touchdown impact), except that a first double stance ``'FR:floor'`` is followed by the
+    hind-toe stance ``'R:floor'`` (the fore toe's release); the last phase is a stance (the
+    landing).
     """
     if len(phases) < 2:
         raise ConfigError("phases", "need at least two phases (a stance and a flight)")
@@ -249,10 +268,21 @@ def check_sequence(phases: tuple[PhaseConfig, ...]) -> None:
             raise ConfigError(f"phases[{i}].name", f"duplicate phase name {n!r}")
     if phases[0].is_flight or phases[0].surface != "floor":
         raise ConfigError("phases[0].contact", "the first phase must be a stance on the floor")
+    for i, p in enumerate(phases):
+        if p.is_double and i > 0:
+            raise ConfigError(f"phases[{i}].contact",
+                              f"a double stance ({DOUBLE_STANCE!r}) can only be the first phase "
+                              "(the crouch, before the fore toe is released)")
+    if phases[0].is_double and phases[1].contact != "R:floor":
+        raise ConfigError("phases[1].contact",
+                          f"the double stance releases the fore toe: it must be followed by "
+                          f"'R:floor', got {phases[1].contact!r}")
     if phases[-1].is_flight:
         raise ConfigError(f"phases[{len(phases) - 1}].contact",
                           "the last phase must be a stance (the landing)")
     for i in range(1, len(phases)):
+        if i == 1 and phases[0].is_double:
+            continue
         if phases[i].is_flight == phases[i - 1].is_flight:
             kind = "flight" if phases[i].is_flight else "stance"
             raise ConfigError(f"phases[{i}].contact",

@@ -211,11 +211,14 @@ def phase_momentum_balance(problem: JumpProblem, result, n_per_interval: int = 2
     motor torques do.  A drift ``L - L_balance`` is angular momentum the collocation "found"
     between its points that the true dynamics cannot supply — the signature of an unresolved
     phase (the default wall-jump push drifts by 0.7-1.2 N·m·s, see docs/ocp.md).  Rows:
-    ``result.dense(n_per_interval)``.
+    ``result.dense(n_per_interval)``.  A double stance is left out (the held fore toe's force
+    has a moment about the hind toe).
     """
     dense = result.dense(n_per_interval)
     out: dict[str, MomentumBalance] = {}
     for pm, spec in zip(problem.phases, problem.spec.phases, strict=True):
+        if pm.is_double:  # the held fore toe's force has a moment too: no closed balance
+            continue
         seg = dense.segment(pm.name)
         p = np.array([result.params[pm.name][k] for k in spec.p_names], dtype=float)
         L, Lb = momentum_balance(pm.view, pm.mode, seg.t, seg.x, p)

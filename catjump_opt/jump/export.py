@@ -23,7 +23,7 @@ def robot_trajectory(problem: JumpProblem, view_traj: Trajectory) -> Trajectory:
         view = pm.view
         n = view.n
         p = np.array([seg.params[k] for k in ("X", "Y")]) if view.pinned else np.zeros(0)
-        force_fn = pm.toe_force()
+        force_fn = pm.toe_forces()
         N = seg.t.size
         Q, DQ, DDQ, F = (np.zeros((N, 12)), np.zeros((N, 12)), np.zeros((N, 12)),
                          np.zeros((N, 4)))
@@ -31,9 +31,9 @@ def robot_trajectory(problem: JumpProblem, view_traj: Trajectory) -> Trajectory:
             qv, dqv, ddqv = seg.x[i, :n], seg.x[i, n : 2 * n], seg.z[i, :n]
             Q[i], DQ[i], DDQ[i] = view.state_to_redundant(qv, dqv, ddqv, p)
             if force_fn is not None:
-                f = np.array(force_fn(qv, dqv, ddqv, p)).ravel()
-                o = 0 if view.pinned == "F" else 2
-                F[i, o : o + 2] = f
+                fF, fR = force_fn(qv, dqv, seg.z[i, : n + pm.n_lambda], p)
+                F[i, 0:2] = np.array(fF).ravel()
+                F[i, 2:4] = np.array(fR).ravel()
         params = {k: float(v) for k, v in seg.params.items()}
         tau = seg.x[:, 2 * n : 2 * n + 6] if seg.x.shape[1] > 2 * n else seg.u
         segs.append(robot_segment(pm.name, seg.t, Q, DQ, DDQ, tau, F, seg.knot, params))

@@ -9,7 +9,8 @@
    mass follows the ballistic arc of duration ``T = sqrt(2 |dc| / g)`` (the arc of least launch
    speed, clipped into the phase's duration bounds); joints and body angle interpolate linearly,
    the junction rides along with the centre of mass.
-3. **Stances.**  Cubic Hermite interpolation in the stance's pinned coordinates between its
+3. **Stances.**  A first double stance holds the crouch at rest, the weight shared by the
+   toes.  Cubic Hermite interpolation in the stance's pinned coordinates between its
    touchdown pose, with the post-impact velocity that the impact map gives for the arriving
    flight's velocity, and its lift-off pose, with the velocity closest (least squares) to the
    next flight's start velocity.
@@ -66,7 +67,7 @@ def _targets(problem: JumpProblem, k: int, qm_prev: np.ndarray):
     surface, toe = pm.config.surface, pm.view.pinned
     direction = np.asarray(cfg.initial["direction"], dtype=float)
     direction = direction / np.linalg.norm(direction)
-    if k == 0:
+    if k == _first_single(problem):
         q0 = problem.q0
         anchor = q0[6:8] if toe == "R" else q0[0:2]
         com0 = _np(problem.views["minimal"].com(redundant_to_minimal(q0, cfg.robot), []))
@@ -104,6 +105,9 @@ def initial_guess(problem: JumpProblem) -> Guess:
     for k, pm in enumerate(phases):
         if pm.config.is_flight:
             poses.append(None)
+            continue
+        if pm.is_double:  # the crouch, held
+            poses.append((qm_start, qm_start, None, None))
             continue
         td_t, lo_t = _targets(problem, k, qm_prev)
         td = qm_start if td_t is None else solve_pose(minimal, cfg, td_t, x0=qm_prev)
@@ -150,6 +154,15 @@ def initial_guess(problem: JumpProblem) -> Guess:
             continue
         td, lo, td_t, lo_t = poses[k]
         view = pm.view
+        if pm.is_double:  # at rest in the crouch, the weight shared by the toes
+            qp_a, anchor = _pinned(view, minimal, td)
+            lam = np.array([0.0, -0.5 * cfg.robot.mass * g])
+            lo_T, hi_T = pm.config.duration
+            guesses[pm.name] = PhaseGuess(
+                x=np.concatenate([qp_a, np.zeros(view.n)]), u=np.zeros(6),
+                z=np.concatenate([np.zeros(view.n), lam, np.zeros(4)]), p=anchor,
+                T=_mid(lo_T, hi_T, 0.1))
+            continue
         qp_a, anchor = _pinned(view, minimal, td)
         qp_b, _ = _pinned(view, minimal, lo)
         dq_a = np.zeros(view.n)
@@ -157,14 +170,14 @@ def initial_guess(problem: JumpProblem) -> Guess:
         if k + 1 < len(phases):  # lift-off velocity = the next flight's start velocity
             dq_b = np.linalg.lstsq(_pinned_to_minimal_jacobian(view, qp_b, anchor),
                                    _flight_velocity(flights[k + 1], 0.0, g), rcond=None)[0]
-        if k > 0:  # post-impact velocity from the impact map of the previous flight's end
+        if k > 0 and phases[k - 1].config.is_flight:  # post-impact velocity: the impact map
             dqm_plus, impulse = _impact(minimal, td, _flight_velocity(flights[k - 1], 1.0, g),
                                         view.pinned)
             dq_a = np.linalg.lstsq(_pinned_to_minimal_jacobian(view, qp_a, anchor), dqm_plus,
                                    rcond=None)[0]
             links[f"impact_{pm.name}"] = impulse
         lo_T, hi_T = pm.config.duration
-        T = _mid(lo_T, hi_T, 0.2 if k == 0 else 0.1)
+        T = _mid(lo_T, hi_T, 0.2 if k == _first_single(problem) else 0.1)
         ev = _hermite(qp_a, qp_b, dq_a, dq_b, T)
 
         def x_of(s, ev=ev):
@@ -181,8 +194,16 @@ def initial_guess(problem: JumpProblem) -> Guess:
     return Guess(phases=guesses, links=links)
 
 
+def _first_single(problem: JumpProblem) -> int:
+    """Index of the first single stance (the push): 1 after a double stance, else 0."""
+    return 1 if problem.phases[0].is_double else 0
+
+
 def _with_torque_states(g: PhaseGuess, nt: int) -> PhaseGuess:
     x = g.x
+    if not callable(x):
+        return PhaseGuess(x=np.concatenate([x, np.zeros(nt)]), u=np.zeros(6), z=g.z, p=g.p,
+                          T=g.T)
     return PhaseGuess(x=lambda s, x=x: np.concatenate([x(s), np.zeros(nt)]), u=np.zeros(6),
                       z=g.z, p=g.p, T=g.T)
 

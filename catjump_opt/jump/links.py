@@ -3,6 +3,8 @@
 Phases use different coordinate views, so every link maps through the redundant
 coordinates: ``Psi_c(q_p, X) = redundant_to_minimal(pinned_to_redundant(c, q_p, X))``.
 
+* **Release** (double stance -> hind-toe stance, the same view): the state and the anchor
+  are continuous; the double stance itself ends with zero force on the fore toe.
 * **Lift-off** (stance on toe ``c`` -> flight): ``q_m = Psi_c(q_p, X)``,
   ``dq_m = dPsi_c/dq_p dq_p``.  The stance phase itself ends with zero normal force.
 * **Touchdown** (flight -> stance on toe ``c``), perfectly inelastic and without slip
@@ -101,4 +103,28 @@ def impact_link(before: PhaseModel, after: PhaseModel, mu: float, nt: int = 0) -
         ub=ub,
         w_names=("Lambda_x", "Lambda_y"),
         w_bounds=(lam_lb, np.full(2, np.inf)),
+    )
+
+
+def release_link(before: PhaseModel, after: PhaseModel, nt: int = 0) -> LinkSpec:
+    """The fore toe's release: double stance -> hind-toe stance in the same pinned view.
+
+    State (including the ``nt`` torque states) and anchor are continuous.
+    """
+    if before.view.name != after.view.name:
+        raise ValueError("release_link: both phases must use the same pinned view")
+    n = before.n
+    xf = ca.SX.sym("xf", 2 * n + nt)
+    pb = ca.SX.sym("pb", 2)
+    x0 = ca.SX.sym("x0", 2 * n + nt)
+    pa = ca.SX.sym("pa", 2)
+    w = ca.SX.sym("w", 0)
+    g = ca.vertcat(x0 - xf, pa - pb)
+    return LinkSpec(
+        name=f"release_{before.name}",
+        before=before.name,
+        after=after.name,
+        fn=ca.Function(f"release_{before.name}", [xf, pb, x0, pa, w], [g]),
+        lb=np.zeros(2 * n + nt + 2),
+        ub=np.zeros(2 * n + nt + 2),
     )

@@ -71,11 +71,53 @@ class PhaseModel:
         s = self.config.surface
         return None if s is None else np.array(surface_tangent(s))
 
+    @property
+    def is_double(self) -> bool:
+        return self.config.is_double
+
+    @property
+    def n_lambda(self) -> int:
+        """Contact-force variables among ``z`` (2 for the held fore toe of a double stance)."""
+        return 2 if self.is_double else 0
+
+    @property
+    def n_extra(self) -> int:
+        """Algebraic variables after the accelerations: the double stance's contact force
+        and its two stabilising multipliers (:func:`double_stance_constraints`)."""
+        return 6 if self.is_double else 0
+
     def toe_force(self) -> ca.Function | None:
-        """``(q_v, dq_v, ddq_v, p) -> f (2)`` world force on the pinned toe [N]."""
+        """``(q_v, dq_v, ddq_v, p) -> f (2)`` world force on the pinned toe [N].
+
+        Single stances only; for the double stance use :meth:`toe_forces`.
+        """
         if self.view.pinned is None:
             return None
+        if self.is_double:
+            raise ValueError("toe_force: a double stance has two toe forces, use toe_forces")
         return pinned_contact_force(self.view, self.mode)
+
+    def toe_forces(self) -> ca.Function | None:
+        """``(q_v, dq_v, z, p) -> (f_F (2), f_R (2))`` world toe forces of a stance [N].
+
+        ``z = [ddq_v(, lam)]``; in the double stance the held fore toe's force is ``-lam``
+        and the pinned hind toe takes the rest of ``m (a_com + g e_y)``.
+        """
+        if self.view.pinned is None:
+            return None
+        n = self.n
+        qv, dqv = ca.SX.sym("qv", n), ca.SX.sym("dqv", n)
+        z = ca.SX.sym("z", n + self.n_lambda)
+        p = ca.SX.sym("p", self.view.n_params)
+        m = self.view.params.mass
+        total = m * (self.view.com_acc(qv, dqv, z[:n], p) + ca.vertcat(0, self.view.params.g))
+        zero = ca.SX.zeros(2)
+        if self.is_double:
+            fF = -z[n:]
+            out = [fF, total - fF]
+        else:
+            out = [total, zero] if self.view.pinned == "F" else [zero, total]
+        return ca.Function(f"toe_forces_{self.name}", [qv, dqv, z, p], out)
 
 
 def joint_index(view: CoordinateView) -> dict[str, int]:
@@ -110,7 +152,9 @@ def _scales(pm: PhaseModel, cfg: ProblemConfig):
     if pm.view.pinned is None:
         x_scale[0:2] = 0.3  # junction position [m]
     u_scale = np.full(6, cfg.tau_max * (TORQUE_RATE_SCALE if n_torque_states(cfg) else 1.0))
-    return x_scale, u_scale, np.full(n, ACCEL_SCALE)
+    weight = cfg.robot.mass * cfg.robot.g
+    extra = [weight, weight, 1e-2, 1e-2, 1.0, 1.0] if pm.is_double else []
+    return x_scale, u_scale, np.concatenate([np.full(n, ACCEL_SCALE), extra])
 
 
 def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig) -> tuple[PathConstraint, ...]:
@@ -125,7 +169,8 @@ def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig) -> tuple[PathConst
 
     env = cfg.env
     view = pm.view
-    keep = [i for i, nm in enumerate(POINT_NAMES) if nm != f"{view.pinned}_toe"]
+    held = ("F_toe", "R_toe") if pm.is_double else (f"{view.pinned}_toe",)
+    keep = [i for i, nm in enumerate(POINT_NAMES) if nm not in held]
     qv = ca.SX.sym("qv", view.n)
     p = ca.SX.sym("p", view.n_params)
     pts = view.points(qv, p)
@@ -138,7 +183,7 @@ def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig) -> tuple[PathConst
     n = view.n
     x = ca.SX.sym("x", 2 * n + n_torque_states(cfg))
     u = ca.SX.sym("u", 6)
-    z = ca.SX.sym("z", n)
+    z = ca.SX.sym("z", n + pm.n_extra)
     sub = ca.Function("pts", [qv, p], [floor, block])
     f_floor, f_block = sub(x[:n], p)
     k = len(keep)
@@ -177,7 +222,8 @@ def released_toe_rising(pm: PhaseModel, cfg: ProblemConfig, toe: str) -> PathCon
 
 def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
                 p_bounds: tuple[np.ndarray, np.ndarray] | None = None,
-                x0_bounds=None, released: str | None = None) -> PhaseSpec:
+                x0_bounds=None, released: str | None = None,
+                held_anchor=None) -> PhaseSpec:
     """The :class:`~catjump_opt.ocp.spec.PhaseSpec` of one jump phase.
 
     Parameters
@@ -193,18 +239,27 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
     released : str or None
         Chain (``'F'``/``'R'``) whose toe leaves the floor at the phase start: it must keep
         rising (:func:`released_toe_rising`).
+    held_anchor : (2,) array or None
+        Double stance only: where the held fore toe stands [m].
     """
     view, mode = pm.view, pm.mode
     n = view.n
     nt = n_torque_states(cfg)
+    nl = pm.n_lambda
     x = ca.SX.sym("x", 2 * n + nt)
     u = ca.SX.sym("u", 6)
-    z = ca.SX.sym("z", n)
+    z = ca.SX.sym("z", n + pm.n_extra)
     p = ca.SX.sym("p", view.n_params)
     q, dq = x[:n], x[n : 2 * n]
+    ddq, lam = z[:n], z[n: n + nl]
     tau = x[2 * n :] if nt else u
-    residual = view.implicit_dynamics(mode)(q, dq, z, tau, ca.SX(0, 1), p)
-    xdot = ca.vertcat(dq, z, u) if nt else ca.vertcat(dq, z)
+    residual = view.implicit_dynamics(mode)(q, dq, ddq, tau, lam if nl else ca.SX(0, 1), p)
+    dq_dot, ddq_dot = dq, ddq
+    if pm.is_double:  # stabilised index reduction (Gear-Gupta-Leimkuhler), see below
+        J = view.contact(mode)[0](q, p)
+        dq_dot = dq + J.T @ z[n + 2: n + 4]
+        ddq_dot = ddq + J.T @ z[n + 4: n + 6]
+    xdot = ca.vertcat(dq_dot, ddq_dot, u) if nt else ca.vertcat(dq_dot, ddq_dot)
     dynamics = ca.Function(f"dyn_{pm.name}", [x, u, z, p], [xdot])
     x_scale, u_scale, z_scale = _scales(pm, cfg)
     rate_max = (pm.config.torque_rate_max if pm.config.torque_rate_max is not None
@@ -214,7 +269,9 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
         ca.Function(f"eom_{pm.name}", [x, u, z, p], [residual]),
         np.zeros(n), np.zeros(n),
     )]
-    if view.pinned is not None:
+    if pm.is_double:
+        path += double_stance_constraints(pm, cfg, x, u, z, p, held_anchor)
+    elif view.pinned is not None:
         f = pm.toe_force()(q, dq, z, p)
         nrm, tan = ca.DM(pm.normal), ca.DM(pm.tangent)
         fn = ca.dot(nrm, f)
@@ -260,7 +317,8 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
         x_names=tuple(view.names) + tuple(f"d_{s}" for s in view.names)
         + (TAU_NAMES if nt else ()),
         u_names=tuple(f"d_{t}" for t in TAU_NAMES) if nt else TAU_NAMES,
-        z_names=tuple(f"dd_{s}" for s in view.names),
+        z_names=tuple(f"dd_{s}" for s in view.names)
+        + (("lam_F_x", "lam_F_y", "mu_q_x", "mu_q_y", "mu_dq_x", "mu_dq_y") if nl else ()),
         p_names=(("X", "Y") if view.pinned else ()),
         dynamics=dynamics,
         n_intervals=pm.config.intervals,
@@ -278,3 +336,50 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
         z_scale=z_scale,
         x0_bounds=x0_bounds,
     )
+
+
+def double_stance_constraints(pm: PhaseModel, cfg: ProblemConfig, x, u, z, p, held_anchor
+                              ) -> list[PathConstraint]:
+    """Path constraints of the double stance (both toes on the floor, the hind toe pinned).
+
+    ``z = [ddq_v, lam, mu_q, mu_dq]`` with ``-lam`` the world force on the held fore toe.  At
+    every collocation point the fore toe is at ``held_anchor`` with zero velocity and
+    acceleration (all three: the knots must satisfy the contact exactly, not only its second
+    derivative).  Holding all three levels over-determines the collocated DAE, so the
+    kinematic equations get the multipliers of a Gear-Gupta-Leimkuhler stabilisation,
+    ``q' = dq + J_F^T mu_q``, ``dq' = ddq + J_F^T mu_dq`` (zero for the exact motion, of the
+    order of the collocation error otherwise).  Both normal forces are ``>= 0`` inside their
+    friction cones; the fore toe's force is zero at the phase end (its release into the
+    hind-toe push).
+    """
+    n = pm.n
+    q, dq, ddq = x[:n], x[n: 2 * n], z[:n]
+    Jf, dJf, chains = pm.view.contact(pm.mode)
+    assert chains == ("F",)
+    J = Jf(q, p)
+    toe = pm.view.to_redundant(q, p)[0:2]
+    hold = ca.vertcat(toe - ca.DM(np.asarray(held_anchor, dtype=float)), J @ dq,
+                      J @ ddq + dJf(q, dq, p))
+    fF, fR = pm.toe_forces()(q, dq, z[: n + pm.n_lambda], p)
+    weight = cfg.robot.mass * cfg.robot.g
+    mu = cfg.env.mu("floor")
+    sig = [x, u, z, p]
+    cone_F = ca.vertcat(mu * fF[1] - fF[0], mu * fF[1] + fF[0]) / weight
+    cone_R = ca.vertcat(mu * fR[1] - fR[0], mu * fR[1] + fR[0]) / weight
+    # the fore toe's unilateral rows give way to the release at the final point, where its
+    # force is zero (all of them active there would be degenerate)
+    return [
+        PathConstraint("held_toe", ca.Function(f"held_{pm.name}", sig, [hold]),
+                       np.zeros(6), np.zeros(6)),
+        PathConstraint("normal_force", ca.Function(f"fn_{pm.name}", sig, [fR[1] / weight]),
+                       0.0, np.inf),
+        PathConstraint("friction_cone", ca.Function(f"cone_{pm.name}", sig, [cone_R]),
+                       np.zeros(2), np.full(2, np.inf)),
+        PathConstraint("held_normal_force", ca.Function(f"fnF_{pm.name}", sig,
+                                                        [fF[1] / weight]),
+                       0.0, np.inf, where="interior"),
+        PathConstraint("held_friction_cone", ca.Function(f"coneF_{pm.name}", sig, [cone_F]),
+                       np.zeros(2), np.full(2, np.inf), where="interior"),
+        PathConstraint("release", ca.Function(f"rel_{pm.name}", sig, [fF / weight]),
+                       np.zeros(2), np.zeros(2), where="final"),
+    ]

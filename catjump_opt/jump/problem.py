@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 
 from catjump_opt.config import DEFAULT_CROUCH, ProblemConfig
-from catjump_opt.jump.links import impact_link, lift_off_link
+from catjump_opt.jump.links import impact_link, lift_off_link, release_link
 from catjump_opt.jump.phases import PhaseModel, build_phase, n_torque_states
 from catjump_opt.model.contact import ContactMode
 from catjump_opt.model.coordinates import CoordinateView, build_view, redundant_to_pinned
@@ -120,6 +120,8 @@ def build_jump_problem(cfg: ProblemConfig) -> JumpProblem:
     for pc in cfg.phases:
         if pc.is_flight:
             models.append(PhaseModel(pc, views["minimal"], ContactMode()))
+        elif pc.is_double:
+            models.append(PhaseModel(pc, views["pinned_R"], ContactMode(F="floor", R="floor")))
         else:
             models.append(PhaseModel(pc, views[f"pinned_{pc.toe}"],
                                      ContactMode(**{pc.toe: pc.surface})))
@@ -127,8 +129,10 @@ def build_jump_problem(cfg: ProblemConfig) -> JumpProblem:
     for i, pm in enumerate(models):
         x0_bounds = None
         p_bounds = None
+        # the push that follows a double stance keeps its anchor (the release link ties it)
+        on_start_anchor = i == 0 or (i == 1 and models[0].is_double)
         if not pm.config.is_flight:
-            p_bounds = _anchor_bounds(cfg, pm, i == 0, q0)
+            p_bounds = _anchor_bounds(cfg, pm, on_start_anchor, q0)
         if i == 0:
             qp, _ = redundant_to_pinned(pm.view.pinned, q0)
             nt = n_torque_states(cfg)
@@ -136,19 +140,23 @@ def build_jump_problem(cfg: ProblemConfig) -> JumpProblem:
             x0_bounds = (np.concatenate([x0, np.full(nt, -cfg.tau_max)]),
                          np.concatenate([x0, np.full(nt, cfg.tau_max)]))
         released = None
-        if (i == 0 and not pm.config.is_flight
+        first_single = i == 0 and not pm.is_double or i == 1 and models[0].is_double
+        if (first_single and not pm.config.is_flight
                 and cfg.start("release_phase_accel") > 0):
             released = "F" if pm.view.pinned == "R" else "R"
         spec_i = build_phase(pm, cfg, last=i == len(models) - 1, p_bounds=p_bounds,
-                             x0_bounds=x0_bounds, released=released)
-        if i == 0 and not pm.config.is_flight and n_torque_states(cfg):
+                             x0_bounds=x0_bounds, released=released,
+                             held_anchor=q0[0:2] if pm.is_double else None)
+        if i == 0 and not pm.config.is_flight and not pm.is_double and n_torque_states(cfg):
             spec_i = replace(spec_i, boundary=spec_i.boundary
                              + start_constraints(pm, cfg, x0_bounds[0][: 2 * pm.n],
                                                  p_bounds[0]))
         specs.append(spec_i)
     links = []
     for before, after in zip(models[:-1], models[1:], strict=True):
-        if after.config.is_flight:
+        if before.is_double:
+            links.append(release_link(before, after, n_torque_states(cfg)))
+        elif after.config.is_flight:
             links.append(lift_off_link(before, after, n_torque_states(cfg)))
         else:
             links.append(impact_link(before, after, cfg.env.mu(after.config.surface),
