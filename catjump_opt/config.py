@@ -134,6 +134,12 @@ class ProblemConfig:
     torque_rate_weight : float
         Weight ``w`` of ``w * integral of |dtau/dt|^2`` [s²]; when > 0 the torques become
         states (controls are their rates), which makes them continuous within each phase.
+    regular_switches : bool
+        Contact switches without degenerate rows (``problem.regular_switches``): at a lift-off
+        the whole toe force is zero and the stance's normal-force and friction-cone rows hold
+        at its interior points only; a flight's landing toe clears the floor and the block at
+        the flight's interior points only (the impact puts it on the surface).  Off by
+        default (the rows of the shipped configs).
     normal_force_margin : float
         Lower bound of every stance's normal force, as a fraction of the robot's weight m g,
         at every collocation point except a lift-off (where the force is zero).
@@ -161,6 +167,7 @@ class ProblemConfig:
     clearance_smoothing: float = 0.005
     torque_rate_weight: float = 0.0
     normal_force_margin: float = 0.0
+    regular_switches: bool = False
     ipopt: Mapping[str, Any] = field(default_factory=dict)
     raw: Mapping[str, Any] = field(default_factory=dict)
 
@@ -298,7 +305,10 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     prob = _table(cfg, "problem", "problem")
     _keys(prob, {"name", "objective", "weights", "transcription", "degree", "landing_margin",
                  "clearance_smoothing", "description", "torque_rate_weight",
-                 "normal_force_margin"}, "problem")
+                 "normal_force_margin", "regular_switches"}, "problem")
+    regular = prob.get("regular_switches", False)
+    if not isinstance(regular, bool):
+        raise ConfigError("problem.regular_switches", f"expected true or false, got {regular!r}")
     torque_rate_weight = _number(prob.get("torque_rate_weight", 0.0),
                                  "problem.torque_rate_weight", nonneg=True)
     robot = robot_from_table(_table(cfg, "robot", "robot"))
@@ -416,6 +426,7 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
         torque_rate_weight=torque_rate_weight,
         normal_force_margin=_number(prob.get("normal_force_margin", 0.0),
                                     "problem.normal_force_margin", nonneg=True),
+        regular_switches=regular,
         ipopt=dict(ipopt),
         raw=dict(cfg),
     )

@@ -157,13 +157,16 @@ def _scales(pm: PhaseModel, cfg: ProblemConfig):
     return x_scale, u_scale, np.concatenate([np.full(n, ACCEL_SCALE), extra])
 
 
-def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig) -> tuple[PathConstraint, ...]:
+def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig, landing: str | None = None
+                          ) -> tuple[PathConstraint, ...]:
     """No point of the robot inside the floor or the wall-and-roof block.
 
     All points but the pinned toe: ``y >= floor_y``; block clearance ``>= 0`` — exact
     (``max(x - wall_x, y - roof_y)``) for the free toes, which touch the wall or roof at
     the end of a flight, and a smooth conservative under-estimate (log-sum-exp, smoothing
-    ``problem.clearance_smoothing``) for the other points.
+    ``problem.clearance_smoothing``) for the other points.  ``landing`` (a flight's landing
+    toe, with ``problem.regular_switches``): that toe's rows hold at the interior points only
+    (``landing_clearance``), so that they are not active together with the impact at the end.
     """
     from catjump_opt.model.contact import block_clearance
 
@@ -187,12 +190,22 @@ def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig) -> tuple[PathConst
     sub = ca.Function("pts", [qv, p], [floor, block])
     f_floor, f_block = sub(x[:n], p)
     k = len(keep)
-    return (
-        PathConstraint("floor_clearance", ca.Function("floor_clearance", [x, u, z, p], [f_floor]),
-                       np.zeros(k), np.full(k, np.inf)),
-        PathConstraint("block_clearance", ca.Function("block_clearance", [x, u, z, p], [f_block]),
-                       np.zeros(k), np.full(k, np.inf)),
+    rows = [i for i, j in enumerate(keep) if POINT_NAMES[j] != f"{landing}_toe"]
+    out = (
+        PathConstraint("floor_clearance",
+                       ca.Function("floor_clearance", [x, u, z, p], [f_floor[rows]]),
+                       np.zeros(len(rows)), np.full(len(rows), np.inf)),
+        PathConstraint("block_clearance",
+                       ca.Function("block_clearance", [x, u, z, p], [f_block[rows]]),
+                       np.zeros(len(rows)), np.full(len(rows), np.inf)),
     )
+    if len(rows) < k:
+        i = next(i for i in range(k) if i not in rows)
+        out += (PathConstraint("landing_clearance",
+                               ca.Function("landing_clearance", [x, u, z, p],
+                                           [ca.vertcat(f_floor[i], f_block[i])]),
+                               np.zeros(2), np.full(2, np.inf), where="interior"),)
+    return out
 
 
 def released_toe_rising(pm: PhaseModel, cfg: ProblemConfig, toe: str) -> PathConstraint:
@@ -223,7 +236,7 @@ def released_toe_rising(pm: PhaseModel, cfg: ProblemConfig, toe: str) -> PathCon
 def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
                 p_bounds: tuple[np.ndarray, np.ndarray] | None = None,
                 x0_bounds=None, released: str | None = None,
-                held_anchor=None) -> PhaseSpec:
+                held_anchor=None, landing: str | None = None) -> PhaseSpec:
     """The :class:`~catjump_opt.ocp.spec.PhaseSpec` of one jump phase.
 
     Parameters
@@ -241,6 +254,8 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
         rising (:func:`released_toe_rising`).
     held_anchor : (2,) array or None
         Double stance only: where the held fore toe stands [m].
+    landing : str or None
+        Flight only: the toe that lands at its end (used with ``problem.regular_switches``).
     """
     view, mode = pm.view, pm.mode
     n = view.n
@@ -278,8 +293,11 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
         ft = ca.dot(tan, f)
         mu = cfg.env.mu(pm.config.surface)
         weight = cfg.robot.mass * cfg.robot.g
+        # regular switches: the unilateral rows give way to the lift-off at the final point
+        unilateral = "interior" if cfg.regular_switches and not last else "all"
         path.append(PathConstraint(
-            "normal_force", ca.Function(f"fn_{pm.name}", [x, u, z, p], [fn / weight]), 0.0, np.inf))
+            "normal_force", ca.Function(f"fn_{pm.name}", [x, u, z, p], [fn / weight]), 0.0, np.inf,
+            where=unilateral))
         if cfg.normal_force_margin > 0:
             path.append(PathConstraint(
                 "normal_force_margin",
@@ -289,12 +307,17 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
             "friction_cone",
             ca.Function(f"cone_{pm.name}", [x, u, z, p],
                         [ca.vertcat(mu * fn - ft, mu * fn + ft) / weight]),
-            np.zeros(2), np.full(2, np.inf)))
-        if not last:
+            np.zeros(2), np.full(2, np.inf), where=unilateral))
+        if not last and cfg.regular_switches:  # the toe leaves: no force at all
+            path.append(PathConstraint(
+                "lift_off", ca.Function(f"lo_{pm.name}", [x, u, z, p],
+                                        [ca.vertcat(fn, ft) / weight]),
+                np.zeros(2), np.zeros(2), where="final"))
+        elif not last:
             path.append(PathConstraint(
                 "lift_off", ca.Function(f"lo_{pm.name}", [x, u, z, p], [fn / weight]),
                 0.0, 0.0, where="final"))
-    path += list(clearance_constraints(pm, cfg))
+    path += list(clearance_constraints(pm, cfg, landing if cfg.regular_switches else None))
     if released is not None:
         path.append(released_toe_rising(pm, cfg, released))
 
