@@ -20,6 +20,47 @@ def test_shipped_configs_load(name):
     assert not cfg.phases[-1].is_flight
 
 
+def test_resolved_config_starts_in_double_stance():
+    cfg = load_config(PROBLEMS / "wall_roof_jump_resolved.toml")
+    assert [p.contact for p in cfg.phases] == ["FR:floor", "R:floor", "flight", "R:wall",
+                                               "flight", "F:roof"]
+    crouch = cfg.phases[0]
+    assert crouch.is_double and not crouch.is_flight
+    assert crouch.toe == "R" and crouch.surface == "floor"  # the hind toe is the pinned one
+    assert not cfg.phases[1].is_double and cfg.phases[1].toe == "R"
+    assert cfg.regular_switches is True
+    assert load_config(PROBLEMS / "wall_roof_jump.toml").regular_switches is False
+
+
+def _double(base):
+    base["phases"].insert(0, {"name": "crouch", "contact": "FR:floor",
+                              "duration": {"min": 0.02, "max": 0.4}, "intervals": 6})
+    return base
+
+
+def test_double_stance_parses(base):
+    cfg = parse_config(_double(base))
+    assert cfg.phases[0].is_double and cfg.phases[1].contact == "R:floor"
+
+
+@pytest.mark.parametrize("edit,path", [
+    (lambda b: b["phases"][0].update(contact="FR:wall"), "phases[0].contact"),
+    (lambda b: b["phases"][0].update(contact="FR:roof"), "phases[0].contact"),
+    (lambda b: b["phases"].insert(2, dict(b["phases"][0], name="again")), "phases[2].contact"),
+    (lambda b: b["phases"][1].update(contact="F:floor"), "phases[1].contact"),
+    (lambda b: b["phases"].pop(1), "phases[1].contact"),  # a flight right after the crouch
+])
+def test_double_stance_errors_name_the_key(base, edit, path):
+    base = _double(base)
+    edit(base)
+    _expect(base, path)
+
+
+def test_regular_switches_must_be_a_boolean(base):
+    base["problem"]["regular_switches"] = 1
+    _expect(base, "problem.regular_switches")
+
+
 def test_wall_roof_sequence_is_the_papers():
     cfg = load_config(PROBLEMS / "wall_roof_jump.toml")
     assert [p.contact for p in cfg.phases] == ["R:floor", "flight", "R:wall", "flight", "F:roof"]

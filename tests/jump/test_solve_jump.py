@@ -53,8 +53,8 @@ def test_solve_succeeds_and_writes_the_files(run):
     assert set(res) == {p["name"] for p in sol["phases"]}
     assert all(v >= 0 for v in res.values())
     assert res["push"] > 1e-2 and res["kick"] < 1e-2
-    # and the angular-momentum balance: the unresolved push invents some (docs/ocp.md, "Why the
-    # push cannot be resolved"), the resolved kick obeys it
+    # and the angular-momentum balance: the unresolved push invents some (docs/ocp.md,
+    # "Resolving the wall jump's push"), the resolved kick obeys it
     drift = sol["resolution"]["max_momentum_drift"]
     assert set(drift) == set(res)
     assert drift["push"] > 0.1 and drift["kick"] < 1e-2
