@@ -40,7 +40,7 @@ DEFAULT_CROUCH = (-1.9, 2.0, -2.4, 1.9, -2.0, 2.4)
 
 OBJECTIVES = ("effort", "time", "weighted")
 #: Contact of the double stance (both toes on the floor), allowed as the first phase only.
-DOUBLE_STANCE = "FR:floor"
+DOUBLE_STANCE = "F:floor+R:floor"
 TRANSCRIPTIONS = ("hermite-simpson", "radau")
 
 
@@ -59,7 +59,7 @@ class PhaseConfig:
         Unique phase name (used in outputs).
     contact : str
         ``'flight'`` or ``'<toe>:<surface>'`` with toe ``F``/``R`` and surface
-        ``floor``/``wall``/``roof``: the toe pinned during the phase; or ``'FR:floor'``, the
+        ``floor``/``wall``/``roof``: the toe pinned during the phase; or ``'F:floor+R:floor'``, the
         double stance (both toes on the floor, the hind toe pinned, the fore toe held by a
         contact force until it is released at the phase end), only as the first phase and
         followed by ``'R:floor'``.
@@ -87,7 +87,7 @@ class PhaseConfig:
 
     @property
     def is_double(self) -> bool:
-        """Both toes on the floor (``'FR:floor'``): the hind toe pinned, the fore toe held."""
+        """Both toes on the floor (``'F:floor+R:floor'``): hind toe pinned, fore toe held."""
         return self.contact == DOUBLE_STANCE
 
     @property
@@ -99,7 +99,9 @@ class PhaseConfig:
 
     @property
     def surface(self) -> str | None:
-        return None if self.is_flight else self.contact.split(":")[1]
+        if self.is_flight:
+            return None
+        return "floor" if self.is_double else self.contact.split(":")[1]
 
 
 @dataclass(frozen=True)
@@ -217,7 +219,7 @@ def _phase(entry: Any, i: int) -> PhaseConfig:
     contact = entry.get("contact")
     if not isinstance(contact, str):
         raise ConfigError(f"{path}.contact", f"expected 'flight' or 'TOE:SURFACE', got {contact!r}")
-    if contact.startswith("FR:") and contact != DOUBLE_STANCE:
+    if "+" in contact and contact != DOUBLE_STANCE:
         raise ConfigError(f"{path}.contact",
                           f"a double stance is on the floor only ({DOUBLE_STANCE!r}), got "
                           f"{contact!r}")
@@ -263,7 +265,7 @@ def check_sequence(phases: tuple[PhaseConfig, ...]) -> None:
 
     Rules: at least two phases; the first is a stance on the floor (the robot starts at rest
     on the floor); stance and flight alternate (a stance is left by lift-off, a flight ends by
-    a touchdown impact), except that a first double stance ``'FR:floor'`` is followed by the
+    a touchdown impact), except that a first double stance ``'F:floor+R:floor'`` is followed by the
     hind-toe stance ``'R:floor'`` (the fore toe's release); the last phase is a stance (the
     landing).
     """

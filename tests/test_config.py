@@ -22,8 +22,8 @@ def test_shipped_configs_load(name):
 
 def test_resolved_config_starts_in_double_stance():
     cfg = load_config(PROBLEMS / "wall_roof_jump_resolved.toml")
-    assert [p.contact for p in cfg.phases] == ["FR:floor", "R:floor", "flight", "R:wall",
-                                               "flight", "F:roof"]
+    assert [p.contact for p in cfg.phases] == ["F:floor+R:floor", "R:floor", "flight",
+                                               "R:wall", "flight", "F:roof"]
     crouch = cfg.phases[0]
     assert crouch.is_double and not crouch.is_flight
     assert crouch.toe == "R" and crouch.surface == "floor"  # the hind toe is the pinned one
@@ -33,7 +33,7 @@ def test_resolved_config_starts_in_double_stance():
 
 
 def _double(base):
-    base["phases"].insert(0, {"name": "crouch", "contact": "FR:floor",
+    base["phases"].insert(0, {"name": "crouch", "contact": "F:floor+R:floor",
                               "duration": {"min": 0.02, "max": 0.4}, "intervals": 6})
     return base
 
@@ -44,8 +44,9 @@ def test_double_stance_parses(base):
 
 
 @pytest.mark.parametrize("edit,path", [
-    (lambda b: b["phases"][0].update(contact="FR:wall"), "phases[0].contact"),
-    (lambda b: b["phases"][0].update(contact="FR:roof"), "phases[0].contact"),
+    (lambda b: b["phases"][0].update(contact="F:wall+R:wall"), "phases[0].contact"),
+    (lambda b: b["phases"][0].update(contact="F:floor+R:roof"), "phases[0].contact"),
+    (lambda b: b["phases"][0].update(contact="R:floor+F:floor"), "phases[0].contact"),
     (lambda b: b["phases"].insert(2, dict(b["phases"][0], name="again")), "phases[2].contact"),
     (lambda b: b["phases"][1].update(contact="F:floor"), "phases[1].contact"),
     (lambda b: b["phases"].pop(1), "phases[1].contact"),  # a flight right after the crouch

@@ -1,4 +1,4 @@
-"""The double-stance start (``contact = "FR:floor"``) and ``problem.regular_switches``.
+"""The double-stance start (``contact = "F:floor+R:floor"``) and ``problem.regular_switches``.
 
 Fast tests build the phases and check their rows against independent quantities (Newton's
 law for the whole robot, the fore toe's position from the redundant coordinates); the slow
@@ -109,8 +109,8 @@ def test_resolved_wall_jump_passes_the_check(tmp_path):
     failed = {k: (v.worst, v.where) for k, v in rep.items.items() if not v.passed}
     assert not failed, failed
     js = read_json(out / "solution.json")
-    assert [p["contact"] for p in js["phases"]] == ["FR:floor", "R:floor", "flight", "R:wall",
-                                                    "flight", "F:roof"]
+    assert [p["contact"] for p in js["phases"]] == ["F:floor+R:floor", "R:floor", "flight",
+                                                    "R:wall", "flight", "F:roof"]
     assert [i["surface"] for i in js["impacts"]] == ["wall", "roof"]
     assert max(js["resolution"]["max_position_defect"].values()) < 1e-3
     assert max(js["resolution"]["max_momentum_drift"].values()) < 1e-2
