@@ -372,15 +372,21 @@ def double_stance_constraints(pm: PhaseModel, cfg: ProblemConfig, x, u, z, p, he
     kinematic equations get the multipliers of a Gear-Gupta-Leimkuhler stabilisation,
     ``q' = dq + J_F^T mu_q``, ``dq' = ddq + J_F^T mu_dq`` (zero for the exact motion, of the
     order of the collocation error otherwise).  Both normal forces are ``>= 0`` inside their
-    friction cones; the fore toe's force is zero at the phase end (its release into the
-    hind-toe push).
+    friction cones; at the phase end (its release into the hind-toe push) the fore toe's force
+    is zero and its leg does not pivot about it (``th_F1`` at rest: the toe joint's friction
+    stops with the contact, so a pivoting leg would start the push with a jump of the toe's
+    acceleration — 38 m/s² into the floor, measured).
     """
     n = pm.n
     q, dq, ddq = x[:n], x[n: 2 * n], z[:n]
     Jf, dJf, chains = pm.view.contact(pm.mode)
     assert chains == ("F",)
     J = Jf(q, p)
-    toe = pm.view.to_redundant(q, p)[0:2]
+    q_red = pm.view.to_redundant(q, p)
+    toe = q_red[0:2]
+    # the fore toe joint's friction acts only while the toe is on the floor: released with the
+    # leg still pivoting about the toe, the toe would jump from zero acceleration into the floor
+    dth_toe = ca.jtimes(q_red[2], q, dq)
     hold = ca.vertcat(toe - ca.DM(np.asarray(held_anchor, dtype=float)), J @ dq,
                       J @ ddq + dJf(q, dq, p))
     fF, fR = pm.toe_forces()(q, dq, z[: n + pm.n_lambda], p)
@@ -403,6 +409,7 @@ def double_stance_constraints(pm: PhaseModel, cfg: ProblemConfig, x, u, z, p, he
                        0.0, np.inf, where="interior"),
         PathConstraint("held_friction_cone", ca.Function(f"coneF_{pm.name}", sig, [cone_F]),
                        np.zeros(2), np.full(2, np.inf), where="interior"),
-        PathConstraint("release", ca.Function(f"rel_{pm.name}", sig, [fF / weight]),
-                       np.zeros(2), np.zeros(2), where="final"),
+        PathConstraint("release", ca.Function(f"rel_{pm.name}", sig,
+                                              [ca.vertcat(fF / weight, dth_toe)]),
+                       np.zeros(3), np.zeros(3), where="final"),
     ]
