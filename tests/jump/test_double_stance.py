@@ -119,3 +119,16 @@ def test_resolved_wall_jump_passes_the_check(tmp_path):
     rows = np.nonzero(np.array(tab.phase) == "crouch")[0]
     assert tab["f_F_y"][rows[0]] > 1.0
     assert abs(tab["f_F_y"][rows[-1]]) < 1e-6 and abs(tab["f_F_x"][rows[-1]]) < 1e-6
+    # ... with the fore leg not pivoting about the toe, so that the released toe's free
+    # acceleration (the toe joint's friction stops with the contact) is the held one, zero
+    assert abs(tab["d_th_F1"][rows[-1]]) < 1e-6
+    from catjump_opt.model.contact import ContactMode
+    from catjump_opt.model.dynamics import build_forward_dynamics
+    from catjump_opt.model.robot import Q_NAMES, TAU_NAMES, build_robot_model
+
+    model = build_robot_model(sol.problem.config.robot, sol.problem.config.env)
+    i = rows[-1]
+    ddq = np.array(build_forward_dynamics(model, ContactMode(R="floor"))(
+        tab.matrix(Q_NAMES)[i], tab.matrix(tuple("d_" + n for n in Q_NAMES))[i],
+        tab.matrix(TAU_NAMES)[i])[0]).ravel()
+    assert abs(ddq[1]) < 1e-3  # y of the fore toe: no jump into the floor at the release
