@@ -84,7 +84,8 @@ def integration_errors(problem: JumpProblem, result, substeps: int = 40,
             continue
         seg = result.trajectory.segment(pm.name)
         n = pm.n
-        p = np.array([result.params[pm.name][k] for k in spec.p_names], dtype=float)
+        p = np.array([result.params[pm.name][k] for k in spec.p_names[: pm.view.n_params]],
+                     dtype=float)
         fd = pm.view.forward_dynamics(pm.mode)
         step = _rk4_step(fd, n, p)
         frac = np.asarray(spec.mesh_fractions(), dtype=float)
@@ -220,7 +221,8 @@ def phase_momentum_balance(problem: JumpProblem, result, n_per_interval: int = 2
         if pm.is_double:  # the held fore toe's force has a moment too: no closed balance
             continue
         seg = dense.segment(pm.name)
-        p = np.array([result.params[pm.name][k] for k in spec.p_names], dtype=float)
+        p = np.array([result.params[pm.name][k] for k in spec.p_names[: pm.view.n_params]],
+                     dtype=float)
         L, Lb = momentum_balance(pm.view, pm.mode, seg.t, seg.x, p)
         out[pm.name] = MomentumBalance(pm.name, np.asarray(seg.t, dtype=float), L, Lb)
     return out

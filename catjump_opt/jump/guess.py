@@ -160,7 +160,8 @@ def initial_guess(problem: JumpProblem) -> Guess:
             lo_T, hi_T = pm.config.duration
             guesses[pm.name] = PhaseGuess(
                 x=np.concatenate([qp_a, np.zeros(view.n)]), u=np.zeros(6),
-                z=np.concatenate([np.zeros(view.n), lam, np.zeros(4)]), p=anchor,
+                z=np.concatenate([np.zeros(view.n), lam, np.zeros(4)]),
+                p={"X": float(anchor[0]), "Y": float(anchor[1])},
                 T=_mid(lo_T, hi_T, 0.1))
             continue
         qp_a, anchor = _pinned(view, minimal, td)
@@ -187,7 +188,8 @@ def initial_guess(problem: JumpProblem) -> Guess:
         def z_of(s, ev=ev):
             return ev(s)[2]
 
-        guesses[pm.name] = PhaseGuess(x=x_of, u=np.zeros(6), z=z_of, p=anchor, T=T)
+        guesses[pm.name] = PhaseGuess(x=x_of, u=np.zeros(6), z=z_of,
+                                      p={"X": float(anchor[0]), "Y": float(anchor[1])}, T=T)
     nt = n_torque_states(cfg)
     if nt:  # torques as states start at zero, their rates too
         guesses = {k: _with_torque_states(v, nt) for k, v in guesses.items()}

@@ -34,6 +34,26 @@ ACCEL_SCALE = 200.0
 TORQUE_RATE_SCALE = 20.0  # 1/s: torque rates are scaled by tau_max * this
 #: Points that are toes (checked with the exact block clearance).
 TOE_POINTS = ("F_toe", "R_toe")
+#: The environment's geometry [m], appended to every phase's parameters ``p`` as parameters
+#: fixed by their bounds: the constraints' symbolic expressions then do not depend on where
+#: the floor, wall and roof are, so a problem that differs only there has the same NLP graph
+#: (the same compiled derivatives, a solver that can be reused; see ``ocp.SolverCache``).
+ENV_NAMES = ("floor_y", "wall_x", "roof_y")
+
+
+def env_values(cfg: ProblemConfig) -> np.ndarray:
+    """``[floor_y, wall_x, roof_y]`` of ``cfg`` [m], shape (3,)."""
+    return np.array([cfg.env.floor_y, cfg.env.wall_x, cfg.env.roof_y], dtype=float)
+
+
+def phase_params(view: CoordinateView) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """Symbols ``(p, p_view, env)`` of a phase: ``p = [p_view; env]``.
+
+    ``p_view`` (``view.n_params``: the toe anchor ``(X, Y)`` [m] of a stance, empty in flight)
+    goes to the view's functions, ``env = [floor_y, wall_x, roof_y]`` [m] to the obstacles.
+    """
+    p = ca.SX.sym("p", view.n_params + len(ENV_NAMES))
+    return p, p[: view.n_params], p[view.n_params:]
 
 
 @dataclass(frozen=True)
@@ -157,8 +177,8 @@ def _scales(pm: PhaseModel, cfg: ProblemConfig):
     return x_scale, u_scale, np.concatenate([np.full(n, ACCEL_SCALE), extra])
 
 
-def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig, landing: str | None = None
-                          ) -> tuple[PathConstraint, ...]:
+def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig, landing: str | None = None,
+                          final_floor_margin: float = 0.0) -> tuple[PathConstraint, ...]:
     """No point of the robot inside the floor or the wall-and-roof block.
 
     All points but the pinned toe: ``y >= floor_y``; block clearance ``>= 0`` — exact
@@ -167,20 +187,21 @@ def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig, landing: str | Non
     ``problem.clearance_smoothing``) for the other points.  ``landing`` (a flight's landing
     toe, with ``problem.regular_switches``): that toe's rows hold at the interior points only
     (``landing_clearance``), so that they are not active together with the impact at the end.
+    ``final_floor_margin > 0`` [m] adds ``y >= floor_y + margin`` at the phase's final point
+    (``landing_floor_clearance``).
     """
     from catjump_opt.model.contact import block_clearance
 
-    env = cfg.env
     view = pm.view
     held = ("F_toe", "R_toe") if pm.is_double else (f"{view.pinned}_toe",)
     keep = [i for i, nm in enumerate(POINT_NAMES) if nm not in held]
     qv = ca.SX.sym("qv", view.n)
-    p = ca.SX.sym("p", view.n_params)
-    pts = view.points(qv, p)
-    floor = ca.vertcat(*[pts[1, i] - env.floor_y for i in keep])
+    p, p_view, env = phase_params(view)
+    pts = view.points(qv, p_view)
+    floor = ca.vertcat(*[pts[1, i] - env[0] for i in keep])
     block = ca.vertcat(*[
-        block_clearance(pts[:, i], env, 0.0 if POINT_NAMES[i] in TOE_POINTS
-                        else cfg.clearance_smoothing)
+        block_clearance(pts[:, i], cfg.env, 0.0 if POINT_NAMES[i] in TOE_POINTS
+                        else cfg.clearance_smoothing, corner=(env[1], env[2]))
         for i in keep
     ])
     n = view.n
@@ -205,6 +226,11 @@ def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig, landing: str | Non
                                ca.Function("landing_clearance", [x, u, z, p],
                                            [ca.vertcat(f_floor[i], f_block[i])]),
                                np.zeros(2), np.full(2, np.inf), where="interior"),)
+    if final_floor_margin > 0:
+        out += (PathConstraint("landing_floor_clearance",
+                               ca.Function("landing_floor_clearance", [x, u, z, p], [f_floor]),
+                               np.full(k, final_floor_margin), np.full(k, np.inf),
+                               where="final"),)
     return out
 
 
@@ -223,14 +249,23 @@ def released_toe_rising(pm: PhaseModel, cfg: ProblemConfig, toe: str) -> PathCon
     x = ca.SX.sym("x", 2 * n + nt)
     u = ca.SX.sym("u", 6)
     z = ca.SX.sym("z", n)
-    p = ca.SX.sym("p", pm.view.n_params)
+    p, p_view, _ = phase_params(pm.view)
     q, dq = x[:n], x[n: 2 * n]
     k = POINT_NAMES.index(f"{toe}_toe")
-    y = pm.view.points(q, p)[1, k]
+    y = pm.view.points(q, p_view)[1, k]
     vy = ca.jtimes(y, q, dq)
     ay = ca.jtimes(vy, q, dq) + ca.jtimes(vy, dq, z)
     return PathConstraint("release_accel", ca.Function(f"rise_{pm.name}", [x, u, z, p], [ay]),
                           cfg.start("release_phase_accel"), np.inf)
+
+
+def _param_bounds(view: CoordinateView, cfg: ProblemConfig, anchor_bounds):
+    """Bounds of ``p = [anchor; env]``: the anchor's (free if ``None``), env fixed."""
+    if anchor_bounds is None:
+        anchor_bounds = (np.full(view.n_params, -np.inf), np.full(view.n_params, np.inf))
+    env = env_values(cfg)
+    return (np.concatenate([np.asarray(anchor_bounds[0], dtype=float).ravel(), env]),
+            np.concatenate([np.asarray(anchor_bounds[1], dtype=float).ravel(), env]))
 
 
 def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
@@ -246,7 +281,8 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
     last : bool
         The final phase (the landing) ends without lift-off.
     p_bounds : (lb, ub)
-        Bounds of the toe anchor of a stance phase [m].
+        Bounds of the toe anchor ``(X, Y)`` of a stance phase [m]; the environment parameters
+        (:data:`ENV_NAMES`) are appended, fixed to ``cfg``'s values.
     x0_bounds : (lb, ub) or None
         Bounds of the initial state (the first phase starts at rest in a fixed posture).
     released : str or None
@@ -264,14 +300,14 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
     x = ca.SX.sym("x", 2 * n + nt)
     u = ca.SX.sym("u", 6)
     z = ca.SX.sym("z", n + pm.n_extra)
-    p = ca.SX.sym("p", view.n_params)
+    p, p_view, _ = phase_params(view)
     q, dq = x[:n], x[n : 2 * n]
     ddq, lam = z[:n], z[n: n + nl]
     tau = x[2 * n :] if nt else u
-    residual = view.implicit_dynamics(mode)(q, dq, ddq, tau, lam if nl else ca.SX(0, 1), p)
+    residual = view.implicit_dynamics(mode)(q, dq, ddq, tau, lam if nl else ca.SX(0, 1), p_view)
     dq_dot, ddq_dot = dq, ddq
     if pm.is_double:  # stabilised index reduction (Gear-Gupta-Leimkuhler), see below
-        J = view.contact(mode)[0](q, p)
+        J = view.contact(mode)[0](q, p_view)
         dq_dot = dq + J.T @ z[n + 2: n + 4]
         ddq_dot = ddq + J.T @ z[n + 4: n + 6]
     xdot = ca.vertcat(dq_dot, ddq_dot, u) if nt else ca.vertcat(dq_dot, ddq_dot)
@@ -287,7 +323,7 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
     if pm.is_double:
         path += double_stance_constraints(pm, cfg, x, u, z, p, held_anchor)
     elif view.pinned is not None:
-        f = pm.toe_force()(q, dq, z, p)
+        f = pm.toe_force()(q, dq, z, p_view)
         nrm, tan = ca.DM(pm.normal), ca.DM(pm.tangent)
         fn = ca.dot(nrm, f)
         ft = ca.dot(tan, f)
@@ -317,7 +353,9 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
             path.append(PathConstraint(
                 "lift_off", ca.Function(f"lo_{pm.name}", [x, u, z, p], [fn / weight]),
                 0.0, 0.0, where="final"))
-    path += list(clearance_constraints(pm, cfg, landing if cfg.regular_switches else None))
+    path += list(clearance_constraints(
+        pm, cfg, landing if cfg.regular_switches else None,
+        cfg.landing_floor_clearance if last else 0.0))
     if released is not None:
         path.append(released_toe_rising(pm, cfg, released))
 
@@ -342,7 +380,7 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
         u_names=tuple(f"d_{t}" for t in TAU_NAMES) if nt else TAU_NAMES,
         z_names=tuple(f"dd_{s}" for s in view.names)
         + (("lam_F_x", "lam_F_y", "mu_q_x", "mu_q_y", "mu_dq_x", "mu_dq_y") if nl else ()),
-        p_names=(("X", "Y") if view.pinned else ()),
+        p_names=(("X", "Y") if view.pinned else ()) + ENV_NAMES,
         dynamics=dynamics,
         n_intervals=pm.config.intervals,
         mesh=pm.config.mesh,
@@ -350,7 +388,7 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
         x_bounds=state_bounds(pm, cfg),
         u_bounds=(np.full(6, -rate_max), np.full(6, rate_max)) if nt
         else (np.full(6, -cfg.tau_max), np.full(6, cfg.tau_max)),
-        p_bounds=p_bounds,
+        p_bounds=_param_bounds(view, cfg, p_bounds),
         path=tuple(path),
         running_cost=running if (w_effort > 0 or nt) else None,
         terminal_cost=terminal if w_time > 0 else None,
@@ -379,17 +417,18 @@ def double_stance_constraints(pm: PhaseModel, cfg: ProblemConfig, x, u, z, p, he
     """
     n = pm.n
     q, dq, ddq = x[:n], x[n: 2 * n], z[:n]
+    p_view = p[: pm.view.n_params]  # p = [anchor; environment]
     Jf, dJf, chains = pm.view.contact(pm.mode)
     assert chains == ("F",)
-    J = Jf(q, p)
-    q_red = pm.view.to_redundant(q, p)
+    J = Jf(q, p_view)
+    q_red = pm.view.to_redundant(q, p_view)
     toe = q_red[0:2]
     # the fore toe joint's friction acts only while the toe is on the floor: released with the
     # leg still pivoting about the toe, the toe would jump from zero acceleration into the floor
     dth_toe = ca.jtimes(q_red[2], q, dq)
     hold = ca.vertcat(toe - ca.DM(np.asarray(held_anchor, dtype=float)), J @ dq,
-                      J @ ddq + dJf(q, dq, p))
-    fF, fR = pm.toe_forces()(q, dq, z[: n + pm.n_lambda], p)
+                      J @ ddq + dJf(q, dq, p_view))
+    fF, fR = pm.toe_forces()(q, dq, z[: n + pm.n_lambda], p_view)
     weight = cfg.robot.mass * cfg.robot.g
     mu = cfg.env.mu("floor")
     sig = [x, u, z, p]

@@ -17,6 +17,7 @@ import pytest
 
 from catjump_opt.config import load_config, parse_config
 from catjump_opt.jump.guess import initial_guess
+from catjump_opt.jump.phases import env_values
 from catjump_opt.jump.problem import build_jump_problem
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -51,10 +52,12 @@ def test_guess_holds_the_fore_toe_at_rest(jp):
     g = initial_guess(jp).phases["crouch"]
     n = jp.phases[0].n
     x = np.asarray(g.x, dtype=float)
-    hold = _path(crouch, "held_toe").fn(x, np.zeros(6), np.asarray(g.z, dtype=float), g.p)
+    anchor = np.array([g.p["X"], g.p["Y"]])
+    p = np.concatenate([anchor, env_values(jp.config)])  # p = [anchor; environment]
+    hold = _path(crouch, "held_toe").fn(x, np.zeros(6), np.asarray(g.z, dtype=float), p)
     np.testing.assert_allclose(np.array(hold).ravel(), 0.0, atol=1e-12)
     # the anchor is the crouch's fore toe, on the floor
-    toe = np.array(jp.phases[0].view.to_redundant(x[:n], g.p)).ravel()[0:2]
+    toe = np.array(jp.phases[0].view.to_redundant(x[:n], anchor)).ravel()[0:2]
     np.testing.assert_allclose(toe, jp.q0[0:2], atol=1e-12)
     assert abs(toe[1] - jp.config.env.floor_y) < 1e-12
 
