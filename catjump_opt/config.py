@@ -39,6 +39,8 @@ DEFAULT_JOINT_LIMITS = {
 DEFAULT_CROUCH = (-1.9, 2.0, -2.4, 1.9, -2.0, 2.4)
 
 OBJECTIVES = ("effort", "time", "weighted")
+#: Contact of the double stance (both toes on the floor), allowed as the first phase only.
+DOUBLE_STANCE = "F:floor+R:floor"
 TRANSCRIPTIONS = ("hermite-simpson", "radau")
 
 
@@ -57,7 +59,10 @@ class PhaseConfig:
         Unique phase name (used in outputs).
     contact : str
         ``'flight'`` or ``'<toe>:<surface>'`` with toe ``F``/``R`` and surface
-        ``floor``/``wall``/``roof``: the toe pinned during the phase.
+        ``floor``/``wall``/``roof``: the toe pinned during the phase; or ``'F:floor+R:floor'``, the
+        double stance (both toes on the floor, the hind toe pinned, the fore toe held by a
+        contact force until it is released at the phase end), only as the first phase and
+        followed by ``'R:floor'``.
     duration : (float, float)
         Bounds of the phase duration [s].
     intervals : int
@@ -81,12 +86,22 @@ class PhaseConfig:
         return self.contact == "flight"
 
     @property
+    def is_double(self) -> bool:
+        """Both toes on the floor (``'F:floor+R:floor'``): hind toe pinned, fore toe held."""
+        return self.contact == DOUBLE_STANCE
+
+    @property
     def toe(self) -> str | None:
-        return None if self.is_flight else self.contact.split(":")[0]
+        """The pinned toe (``'R'`` in the double stance)."""
+        if self.is_flight:
+            return None
+        return "R" if self.is_double else self.contact.split(":")[0]
 
     @property
     def surface(self) -> str | None:
-        return None if self.is_flight else self.contact.split(":")[1]
+        if self.is_flight:
+            return None
+        return "floor" if self.is_double else self.contact.split(":")[1]
 
 
 @dataclass(frozen=True)
@@ -121,6 +136,12 @@ class ProblemConfig:
     torque_rate_weight : float
         Weight ``w`` of ``w * integral of |dtau/dt|^2`` [s²]; when > 0 the torques become
         states (controls are their rates), which makes them continuous within each phase.
+    regular_switches : bool
+        Contact switches without degenerate rows (``problem.regular_switches``): at a lift-off
+        the whole toe force is zero and the stance's normal-force and friction-cone rows hold
+        at its interior points only; a flight's landing toe clears the floor and the block at
+        the flight's interior points only (the impact puts it on the surface).  Off by
+        default (the rows of the shipped configs).
     normal_force_margin : float
         Lower bound of every stance's normal force, as a fraction of the robot's weight m g,
         at every collocation point except a lift-off (where the force is zero).
@@ -156,6 +177,7 @@ class ProblemConfig:
     clearance_smoothing: float = 0.005
     torque_rate_weight: float = 0.0
     normal_force_margin: float = 0.0
+    regular_switches: bool = False
     landing_floor_clearance: float = 0.0
     ipopt: Mapping[str, Any] = field(default_factory=dict)
     parallel: str = "serial"
@@ -207,7 +229,11 @@ def _phase(entry: Any, i: int) -> PhaseConfig:
     contact = entry.get("contact")
     if not isinstance(contact, str):
         raise ConfigError(f"{path}.contact", f"expected 'flight' or 'TOE:SURFACE', got {contact!r}")
-    if contact != "flight":
+    if "+" in contact and contact != DOUBLE_STANCE:
+        raise ConfigError(f"{path}.contact",
+                          f"a double stance is on the floor only ({DOUBLE_STANCE!r}), got "
+                          f"{contact!r}")
+    if contact not in ("flight", DOUBLE_STANCE):
         parts = contact.split(":")
         if len(parts) != 2 or parts[0] not in ("F", "R"):
             raise ConfigError(f"{path}.contact",
@@ -249,7 +275,9 @@ def check_sequence(phases: tuple[PhaseConfig, ...]) -> None:
 
     Rules: at least two phases; the first is a stance on the floor (the robot starts at rest
     on the floor); stance and flight alternate (a stance is left by lift-off, a flight ends by
-    a touchdown impact); the last phase is a stance (the landing).
+    a touchdown impact), except that a first double stance ``'F:floor+R:floor'`` is followed by the
+    hind-toe stance ``'R:floor'`` (the fore toe's release); the last phase is a stance (the
+    landing).
     """
     if len(phases) < 2:
         raise ConfigError("phases", "need at least two phases (a stance and a flight)")
@@ -259,10 +287,21 @@ def check_sequence(phases: tuple[PhaseConfig, ...]) -> None:
             raise ConfigError(f"phases[{i}].name", f"duplicate phase name {n!r}")
     if phases[0].is_flight or phases[0].surface != "floor":
         raise ConfigError("phases[0].contact", "the first phase must be a stance on the floor")
+    for i, p in enumerate(phases):
+        if p.is_double and i > 0:
+            raise ConfigError(f"phases[{i}].contact",
+                              f"a double stance ({DOUBLE_STANCE!r}) can only be the first phase "
+                              "(the crouch, before the fore toe is released)")
+    if phases[0].is_double and phases[1].contact != "R:floor":
+        raise ConfigError("phases[1].contact",
+                          f"the double stance releases the fore toe: it must be followed by "
+                          f"'R:floor', got {phases[1].contact!r}")
     if phases[-1].is_flight:
         raise ConfigError(f"phases[{len(phases) - 1}].contact",
                           "the last phase must be a stance (the landing)")
     for i in range(1, len(phases)):
+        if i == 1 and phases[0].is_double:
+            continue
         if phases[i].is_flight == phases[i - 1].is_flight:
             kind = "flight" if phases[i].is_flight else "stance"
             raise ConfigError(f"phases[{i}].contact",
@@ -278,7 +317,11 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     prob = _table(cfg, "problem", "problem")
     _keys(prob, {"name", "objective", "weights", "transcription", "degree", "landing_margin",
                  "clearance_smoothing", "description", "torque_rate_weight",
-                 "normal_force_margin", "landing_floor_clearance"}, "problem")
+                 "normal_force_margin", "regular_switches", "landing_floor_clearance"},
+          "problem")
+    regular = prob.get("regular_switches", False)
+    if not isinstance(regular, bool):
+        raise ConfigError("problem.regular_switches", f"expected true or false, got {regular!r}")
     torque_rate_weight = _number(prob.get("torque_rate_weight", 0.0),
                                  "problem.torque_rate_weight", nonneg=True)
     robot = robot_from_table(_table(cfg, "robot", "robot"))
@@ -399,6 +442,7 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
         torque_rate_weight=torque_rate_weight,
         normal_force_margin=_number(prob.get("normal_force_margin", 0.0),
                                     "problem.normal_force_margin", nonneg=True),
+        regular_switches=regular,
         landing_floor_clearance=_number(prob.get("landing_floor_clearance", 0.0),
                                         "problem.landing_floor_clearance", nonneg=True),
         ipopt=dict(ipopt),

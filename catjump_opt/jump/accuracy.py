@@ -113,3 +113,116 @@ def integration_errors(problem: JumpProblem, result, substeps: int = 40,
         out[pm.name] = IntervalErrors(pm.name, edges[:-1].copy(), edges[1:].copy(),
                                       np.array(pos), np.array(vel))
     return out
+
+
+@dataclass(frozen=True)
+class MomentumBalance:
+    """Angular-momentum balance of one phase (about the stance toe; the COM in flight).
+
+    Attributes
+    ----------
+    phase : str
+    t : ndarray, shape (N,)
+        Times of the rows [s].
+    L : ndarray, shape (N,)
+        Angular momentum of the robot from the rows' state [N·m·s]: about the pinned toe in a
+        stance, about the centre of mass in flight.
+    L_balance : ndarray, shape (N,)
+        ``L[0]`` plus the integral of the external moment about the same point along the rows
+        (stance: gravity and the toe joint's friction; flight: none, ``L`` is conserved)
+        [N·m·s].
+    """
+
+    phase: str
+    t: np.ndarray
+    L: np.ndarray
+    L_balance: np.ndarray
+
+    @property
+    def drift(self) -> np.ndarray:
+        """``L - L_balance`` [N·m·s]: zero for any motion that obeys the dynamics."""
+        return self.L - self.L_balance
+
+    @property
+    def max_drift(self) -> float:
+        return float(np.abs(self.drift).max(initial=0.0))
+
+
+def momentum_function(view, mode) -> ca.Function:
+    """``(q_v, dq_v, p) -> (L, M_ext)``: angular momentum and external moment of a view.
+
+    Stance (pinned view): about the pinned toe, ``L = sum_i m_i (r_i - toe) x v_i + J_i
+    omega_i`` and ``M_ext = sum_i (r_i - toe) x m_i g_vec - V_1 dth_1`` (gravity and the
+    friction of the toe joint; the contact force acts at the toe and has no moment about it).
+    Flight (minimal view): about the centre of mass, ``M_ext = 0``.  The motor torques are
+    internal: they cannot change ``L``.
+    """
+    from catjump_opt.model.robot import CHAIN_OFFSET, friction_vector, robot_kinematics
+
+    params = view.params
+    qv = ca.SX.sym("qv", view.n)
+    dqv = ca.SX.sym("dqv", view.n)
+    p = ca.SX.sym("p", view.n_params)
+    q = view.to_redundant(qv, p)
+    dq = ca.jtimes(q, qv, dqv)
+    kin = robot_kinematics(q, params)
+    links = [(params.chain(c).m[i], params.chain(c).J[i], kin[c].coms[i], kin[c].phis[i])
+             for c in ("F", "R") for i in range(4)]
+    if view.pinned is not None:
+        o = CHAIN_OFFSET[view.pinned]
+        ref = q[o: o + 2]
+    else:
+        ref = sum(m * r for m, _, r, _ in links) / params.mass
+    vref = ca.jtimes(ref, qv, dqv)
+    L = 0
+    M = 0
+    for m, J, r, phi in links:
+        d = r - ref
+        v = ca.jtimes(r, qv, dqv) - vref
+        L += m * (d[0] * v[1] - d[1] * v[0]) + J * ca.jtimes(phi, qv, dqv)
+        if view.pinned is not None:
+            M += -m * params.g * d[0]
+    if view.pinned is not None:
+        M -= float(friction_vector(params, mode)[o + 2]) * dq[o + 2]
+    return ca.Function("momentum", [qv, dqv, p], [L, M])
+
+
+def momentum_balance(view, mode, t, x, p) -> tuple[np.ndarray, np.ndarray]:
+    """``(L, L_balance)`` along the rows ``t`` (N,), ``x`` (N, >= 2n) of one phase's view.
+
+    The external moment is integrated with the trapezoidal rule between the rows, so pass
+    densely sampled rows (e.g. ``result.dense(20)``) for a tight balance.
+    """
+    f = momentum_function(view, mode)
+    n = view.n
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    vals = np.array([[float(v) for v in f(x[i, :n], x[i, n: 2 * n], p)] for i in range(len(t))])
+    L, M = vals[:, 0], vals[:, 1]
+    Lb = L[0] + np.concatenate([[0.0], np.cumsum(0.5 * (M[1:] + M[:-1]) * np.diff(t))])
+    return L, Lb
+
+
+def phase_momentum_balance(problem: JumpProblem, result, n_per_interval: int = 20
+                           ) -> dict[str, MomentumBalance]:
+    """Per phase, the angular-momentum balance (:func:`momentum_function`).
+
+    Only gravity (and a stance toe's joint friction) has a moment about the pinned toe of a
+    stance, and nothing about the centre of mass in flight, so ``dL/dt = M_ext`` whatever the
+    motor torques do.  A drift ``L - L_balance`` is angular momentum the collocation "found"
+    between its points that the true dynamics cannot supply — the signature of an unresolved
+    phase (the default wall-jump push drifts by 0.7-1.2 N·m·s, see docs/ocp.md).  Rows:
+    ``result.dense(n_per_interval)``.  A double stance is left out (the held fore toe's force
+    has a moment about the hind toe).
+    """
+    dense = result.dense(n_per_interval)
+    out: dict[str, MomentumBalance] = {}
+    for pm, spec in zip(problem.phases, problem.spec.phases, strict=True):
+        if pm.is_double:  # the held fore toe's force has a moment too: no closed balance
+            continue
+        seg = dense.segment(pm.name)
+        p = np.array([result.params[pm.name][k] for k in spec.p_names[: pm.view.n_params]],
+                     dtype=float)
+        L, Lb = momentum_balance(pm.view, pm.mode, seg.t, seg.x, p)
+        out[pm.name] = MomentumBalance(pm.name, np.asarray(seg.t, dtype=float), L, Lb)
+    return out

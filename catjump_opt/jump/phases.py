@@ -91,11 +91,53 @@ class PhaseModel:
         s = self.config.surface
         return None if s is None else np.array(surface_tangent(s))
 
+    @property
+    def is_double(self) -> bool:
+        return self.config.is_double
+
+    @property
+    def n_lambda(self) -> int:
+        """Contact-force variables among ``z`` (2 for the held fore toe of a double stance)."""
+        return 2 if self.is_double else 0
+
+    @property
+    def n_extra(self) -> int:
+        """Algebraic variables after the accelerations: the double stance's contact force
+        and its two stabilising multipliers (:func:`double_stance_constraints`)."""
+        return 6 if self.is_double else 0
+
     def toe_force(self) -> ca.Function | None:
-        """``(q_v, dq_v, ddq_v, p) -> f (2)`` world force on the pinned toe [N]."""
+        """``(q_v, dq_v, ddq_v, p) -> f (2)`` world force on the pinned toe [N].
+
+        Single stances only; for the double stance use :meth:`toe_forces`.
+        """
         if self.view.pinned is None:
             return None
+        if self.is_double:
+            raise ValueError("toe_force: a double stance has two toe forces, use toe_forces")
         return pinned_contact_force(self.view, self.mode)
+
+    def toe_forces(self) -> ca.Function | None:
+        """``(q_v, dq_v, z, p) -> (f_F (2), f_R (2))`` world toe forces of a stance [N].
+
+        ``z = [ddq_v(, lam)]``; in the double stance the held fore toe's force is ``-lam``
+        and the pinned hind toe takes the rest of ``m (a_com + g e_y)``.
+        """
+        if self.view.pinned is None:
+            return None
+        n = self.n
+        qv, dqv = ca.SX.sym("qv", n), ca.SX.sym("dqv", n)
+        z = ca.SX.sym("z", n + self.n_lambda)
+        p = ca.SX.sym("p", self.view.n_params)
+        m = self.view.params.mass
+        total = m * (self.view.com_acc(qv, dqv, z[:n], p) + ca.vertcat(0, self.view.params.g))
+        zero = ca.SX.zeros(2)
+        if self.is_double:
+            fF = -z[n:]
+            out = [fF, total - fF]
+        else:
+            out = [total, zero] if self.view.pinned == "F" else [zero, total]
+        return ca.Function(f"toe_forces_{self.name}", [qv, dqv, z, p], out)
 
 
 def joint_index(view: CoordinateView) -> dict[str, int]:
@@ -130,23 +172,29 @@ def _scales(pm: PhaseModel, cfg: ProblemConfig):
     if pm.view.pinned is None:
         x_scale[0:2] = 0.3  # junction position [m]
     u_scale = np.full(6, cfg.tau_max * (TORQUE_RATE_SCALE if n_torque_states(cfg) else 1.0))
-    return x_scale, u_scale, np.full(n, ACCEL_SCALE)
+    weight = cfg.robot.mass * cfg.robot.g
+    extra = [weight, weight, 1e-2, 1e-2, 1.0, 1.0] if pm.is_double else []
+    return x_scale, u_scale, np.concatenate([np.full(n, ACCEL_SCALE), extra])
 
 
-def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig,
+def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig, landing: str | None = None,
                           final_floor_margin: float = 0.0) -> tuple[PathConstraint, ...]:
     """No point of the robot inside the floor or the wall-and-roof block.
 
     All points but the pinned toe: ``y >= floor_y``; block clearance ``>= 0`` — exact
     (``max(x - wall_x, y - roof_y)``) for the free toes, which touch the wall or roof at
     the end of a flight, and a smooth conservative under-estimate (log-sum-exp, smoothing
-    ``problem.clearance_smoothing``) for the other points.  ``final_floor_margin > 0`` [m]
-    adds ``y >= floor_y + margin`` at the phase's final point (``landing_floor_clearance``).
+    ``problem.clearance_smoothing``) for the other points.  ``landing`` (a flight's landing
+    toe, with ``problem.regular_switches``): that toe's rows hold at the interior points only
+    (``landing_clearance``), so that they are not active together with the impact at the end.
+    ``final_floor_margin > 0`` [m] adds ``y >= floor_y + margin`` at the phase's final point
+    (``landing_floor_clearance``).
     """
     from catjump_opt.model.contact import block_clearance
 
     view = pm.view
-    keep = [i for i, nm in enumerate(POINT_NAMES) if nm != f"{view.pinned}_toe"]
+    held = ("F_toe", "R_toe") if pm.is_double else (f"{view.pinned}_toe",)
+    keep = [i for i, nm in enumerate(POINT_NAMES) if nm not in held]
     qv = ca.SX.sym("qv", view.n)
     p, p_view, env = phase_params(view)
     pts = view.points(qv, p_view)
@@ -159,16 +207,25 @@ def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig,
     n = view.n
     x = ca.SX.sym("x", 2 * n + n_torque_states(cfg))
     u = ca.SX.sym("u", 6)
-    z = ca.SX.sym("z", n)
+    z = ca.SX.sym("z", n + pm.n_extra)
     sub = ca.Function("pts", [qv, p], [floor, block])
     f_floor, f_block = sub(x[:n], p)
     k = len(keep)
+    rows = [i for i, j in enumerate(keep) if POINT_NAMES[j] != f"{landing}_toe"]
     out = (
-        PathConstraint("floor_clearance", ca.Function("floor_clearance", [x, u, z, p], [f_floor]),
-                       np.zeros(k), np.full(k, np.inf)),
-        PathConstraint("block_clearance", ca.Function("block_clearance", [x, u, z, p], [f_block]),
-                       np.zeros(k), np.full(k, np.inf)),
+        PathConstraint("floor_clearance",
+                       ca.Function("floor_clearance", [x, u, z, p], [f_floor[rows]]),
+                       np.zeros(len(rows)), np.full(len(rows), np.inf)),
+        PathConstraint("block_clearance",
+                       ca.Function("block_clearance", [x, u, z, p], [f_block[rows]]),
+                       np.zeros(len(rows)), np.full(len(rows), np.inf)),
     )
+    if len(rows) < k:
+        i = next(i for i in range(k) if i not in rows)
+        out += (PathConstraint("landing_clearance",
+                               ca.Function("landing_clearance", [x, u, z, p],
+                                           [ca.vertcat(f_floor[i], f_block[i])]),
+                               np.zeros(2), np.full(2, np.inf), where="interior"),)
     if final_floor_margin > 0:
         out += (PathConstraint("landing_floor_clearance",
                                ca.Function("landing_floor_clearance", [x, u, z, p], [f_floor]),
@@ -213,7 +270,8 @@ def _param_bounds(view: CoordinateView, cfg: ProblemConfig, anchor_bounds):
 
 def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
                 p_bounds: tuple[np.ndarray, np.ndarray] | None = None,
-                x0_bounds=None, released: str | None = None) -> PhaseSpec:
+                x0_bounds=None, released: str | None = None,
+                held_anchor=None, landing: str | None = None) -> PhaseSpec:
     """The :class:`~catjump_opt.ocp.spec.PhaseSpec` of one jump phase.
 
     Parameters
@@ -230,18 +288,29 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
     released : str or None
         Chain (``'F'``/``'R'``) whose toe leaves the floor at the phase start: it must keep
         rising (:func:`released_toe_rising`).
+    held_anchor : (2,) array or None
+        Double stance only: where the held fore toe stands [m].
+    landing : str or None
+        Flight only: the toe that lands at its end (used with ``problem.regular_switches``).
     """
     view, mode = pm.view, pm.mode
     n = view.n
     nt = n_torque_states(cfg)
+    nl = pm.n_lambda
     x = ca.SX.sym("x", 2 * n + nt)
     u = ca.SX.sym("u", 6)
-    z = ca.SX.sym("z", n)
+    z = ca.SX.sym("z", n + pm.n_extra)
     p, p_view, _ = phase_params(view)
     q, dq = x[:n], x[n : 2 * n]
+    ddq, lam = z[:n], z[n: n + nl]
     tau = x[2 * n :] if nt else u
-    residual = view.implicit_dynamics(mode)(q, dq, z, tau, ca.SX(0, 1), p_view)
-    xdot = ca.vertcat(dq, z, u) if nt else ca.vertcat(dq, z)
+    residual = view.implicit_dynamics(mode)(q, dq, ddq, tau, lam if nl else ca.SX(0, 1), p_view)
+    dq_dot, ddq_dot = dq, ddq
+    if pm.is_double:  # stabilised index reduction (Gear-Gupta-Leimkuhler), see below
+        J = view.contact(mode)[0](q, p_view)
+        dq_dot = dq + J.T @ z[n + 2: n + 4]
+        ddq_dot = ddq + J.T @ z[n + 4: n + 6]
+    xdot = ca.vertcat(dq_dot, ddq_dot, u) if nt else ca.vertcat(dq_dot, ddq_dot)
     dynamics = ca.Function(f"dyn_{pm.name}", [x, u, z, p], [xdot])
     x_scale, u_scale, z_scale = _scales(pm, cfg)
     rate_max = (pm.config.torque_rate_max if pm.config.torque_rate_max is not None
@@ -251,15 +320,20 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
         ca.Function(f"eom_{pm.name}", [x, u, z, p], [residual]),
         np.zeros(n), np.zeros(n),
     )]
-    if view.pinned is not None:
+    if pm.is_double:
+        path += double_stance_constraints(pm, cfg, x, u, z, p, held_anchor)
+    elif view.pinned is not None:
         f = pm.toe_force()(q, dq, z, p_view)
         nrm, tan = ca.DM(pm.normal), ca.DM(pm.tangent)
         fn = ca.dot(nrm, f)
         ft = ca.dot(tan, f)
         mu = cfg.env.mu(pm.config.surface)
         weight = cfg.robot.mass * cfg.robot.g
+        # regular switches: the unilateral rows give way to the lift-off at the final point
+        unilateral = "interior" if cfg.regular_switches and not last else "all"
         path.append(PathConstraint(
-            "normal_force", ca.Function(f"fn_{pm.name}", [x, u, z, p], [fn / weight]), 0.0, np.inf))
+            "normal_force", ca.Function(f"fn_{pm.name}", [x, u, z, p], [fn / weight]), 0.0, np.inf,
+            where=unilateral))
         if cfg.normal_force_margin > 0:
             path.append(PathConstraint(
                 "normal_force_margin",
@@ -269,13 +343,19 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
             "friction_cone",
             ca.Function(f"cone_{pm.name}", [x, u, z, p],
                         [ca.vertcat(mu * fn - ft, mu * fn + ft) / weight]),
-            np.zeros(2), np.full(2, np.inf)))
-        if not last:
+            np.zeros(2), np.full(2, np.inf), where=unilateral))
+        if not last and cfg.regular_switches:  # the toe leaves: no force at all
+            path.append(PathConstraint(
+                "lift_off", ca.Function(f"lo_{pm.name}", [x, u, z, p],
+                                        [ca.vertcat(fn, ft) / weight]),
+                np.zeros(2), np.zeros(2), where="final"))
+        elif not last:
             path.append(PathConstraint(
                 "lift_off", ca.Function(f"lo_{pm.name}", [x, u, z, p], [fn / weight]),
                 0.0, 0.0, where="final"))
     path += list(clearance_constraints(
-        pm, cfg, cfg.landing_floor_clearance if last else 0.0))
+        pm, cfg, landing if cfg.regular_switches else None,
+        cfg.landing_floor_clearance if last else 0.0))
     if released is not None:
         path.append(released_toe_rising(pm, cfg, released))
 
@@ -298,7 +378,8 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
         x_names=tuple(view.names) + tuple(f"d_{s}" for s in view.names)
         + (TAU_NAMES if nt else ()),
         u_names=tuple(f"d_{t}" for t in TAU_NAMES) if nt else TAU_NAMES,
-        z_names=tuple(f"dd_{s}" for s in view.names),
+        z_names=tuple(f"dd_{s}" for s in view.names)
+        + (("lam_F_x", "lam_F_y", "mu_q_x", "mu_q_y", "mu_dq_x", "mu_dq_y") if nl else ()),
         p_names=(("X", "Y") if view.pinned else ()) + ENV_NAMES,
         dynamics=dynamics,
         n_intervals=pm.config.intervals,
@@ -316,3 +397,58 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
         z_scale=z_scale,
         x0_bounds=x0_bounds,
     )
+
+
+def double_stance_constraints(pm: PhaseModel, cfg: ProblemConfig, x, u, z, p, held_anchor
+                              ) -> list[PathConstraint]:
+    """Path constraints of the double stance (both toes on the floor, the hind toe pinned).
+
+    ``z = [ddq_v, lam, mu_q, mu_dq]`` with ``-lam`` the world force on the held fore toe.  At
+    every collocation point the fore toe is at ``held_anchor`` with zero velocity and
+    acceleration (all three: the knots must satisfy the contact exactly, not only its second
+    derivative).  Holding all three levels over-determines the collocated DAE, so the
+    kinematic equations get the multipliers of a Gear-Gupta-Leimkuhler stabilisation,
+    ``q' = dq + J_F^T mu_q``, ``dq' = ddq + J_F^T mu_dq`` (zero for the exact motion, of the
+    order of the collocation error otherwise).  Both normal forces are ``>= 0`` inside their
+    friction cones; at the phase end (its release into the hind-toe push) the fore toe's force
+    is zero and its leg does not pivot about it (``th_F1`` at rest: the toe joint's friction
+    stops with the contact, so a pivoting leg would start the push with a jump of the toe's
+    acceleration — 38 m/s² into the floor, measured).
+    """
+    n = pm.n
+    q, dq, ddq = x[:n], x[n: 2 * n], z[:n]
+    p_view = p[: pm.view.n_params]  # p = [anchor; environment]
+    Jf, dJf, chains = pm.view.contact(pm.mode)
+    assert chains == ("F",)
+    J = Jf(q, p_view)
+    q_red = pm.view.to_redundant(q, p_view)
+    toe = q_red[0:2]
+    # the fore toe joint's friction acts only while the toe is on the floor: released with the
+    # leg still pivoting about the toe, the toe would jump from zero acceleration into the floor
+    dth_toe = ca.jtimes(q_red[2], q, dq)
+    hold = ca.vertcat(toe - ca.DM(np.asarray(held_anchor, dtype=float)), J @ dq,
+                      J @ ddq + dJf(q, dq, p_view))
+    fF, fR = pm.toe_forces()(q, dq, z[: n + pm.n_lambda], p_view)
+    weight = cfg.robot.mass * cfg.robot.g
+    mu = cfg.env.mu("floor")
+    sig = [x, u, z, p]
+    cone_F = ca.vertcat(mu * fF[1] - fF[0], mu * fF[1] + fF[0]) / weight
+    cone_R = ca.vertcat(mu * fR[1] - fR[0], mu * fR[1] + fR[0]) / weight
+    # the fore toe's unilateral rows give way to the release at the final point, where its
+    # force is zero (all of them active there would be degenerate)
+    return [
+        PathConstraint("held_toe", ca.Function(f"held_{pm.name}", sig, [hold]),
+                       np.zeros(6), np.zeros(6)),
+        PathConstraint("normal_force", ca.Function(f"fn_{pm.name}", sig, [fR[1] / weight]),
+                       0.0, np.inf),
+        PathConstraint("friction_cone", ca.Function(f"cone_{pm.name}", sig, [cone_R]),
+                       np.zeros(2), np.full(2, np.inf)),
+        PathConstraint("held_normal_force", ca.Function(f"fnF_{pm.name}", sig,
+                                                        [fF[1] / weight]),
+                       0.0, np.inf, where="interior"),
+        PathConstraint("held_friction_cone", ca.Function(f"coneF_{pm.name}", sig, [cone_F]),
+                       np.zeros(2), np.full(2, np.inf), where="interior"),
+        PathConstraint("release", ca.Function(f"rel_{pm.name}", sig,
+                                              [ca.vertcat(fF / weight, dth_toe)]),
+                       np.zeros(3), np.zeros(3), where="final"),
+    ]
