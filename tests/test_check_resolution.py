@@ -1,7 +1,7 @@
 """``catjump check``'s ``resolution`` item: re-integration between knots.
 
 Reference: the flight of :mod:`catjump_opt.track.synthetic` is a simulator output (the hybrid
-simulator's RK4 in the same redundant coordinates but its own step control), so it obeys the
+simulator's Rosenbrock-W integration in the same redundant coordinates, its own steps), so it obeys the
 dynamics between its rows.  Marking every 5th row as a knot, the check's own RK4 must find
 only integration-level drift; a position error planted at one knot must show up there.
 """
@@ -42,8 +42,11 @@ def test_simulated_motion_is_resolved(tmp_path):
     run, n = _flight_run(tmp_path)
     res = check_run(run).items["resolution"]
     assert res.rows == n - 1
-    assert res.worst < 2e-5, res.where  # the simulator's own RK4 (0.5 ms steps) error
-    assert check_run(run, tolerances={"resolution": 2e-5}).items["resolution"].passed
+    # the simulator's own integration error: Rosenbrock-W, 1 ms steps of two 0.5 ms sub-steps
+    # (the tracking default; 9e-5 rad measured in the first 5 ms, the stiff friction start;
+    # it was 2e-5 with the former 0.5 ms RK4)
+    assert res.worst < 2e-4, res.where
+    assert check_run(run, tolerances={"resolution": 2e-4}).items["resolution"].passed
 
 
 def test_planted_drift_fails_the_criterion(tmp_path, capsys):
