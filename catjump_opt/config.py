@@ -153,8 +153,9 @@ class ProblemConfig:
         Ipopt options passed through.
     parallel : str
         ``'serial'`` or ``'thread'``: evaluation of the per-interval functions and their
-        derivatives mapped over the mesh (``[solver] parallel``; threads pay on an idle
-        multi-core machine, not next to other solves).
+        derivatives mapped over the mesh (``[solver] parallel``).  Measured on 2 cores,
+        wall-and-roof jump: threads were slower (49.7 vs 32.1 ms per iteration; the per-phase
+        maps of 5-12 intervals are too small), so ``'serial'`` is the default.
     raw : dict
         The config as resolved (for ``solution.json``).
     """
