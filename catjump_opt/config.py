@@ -149,6 +149,11 @@ class ProblemConfig:
         At the end of the last phase every robot point but the landing toe is at least this
         high above the floor [m] (0: only not below it).  The wall-and-roof jump otherwise
         ends with the hanging rear toe a few mm above the floor and descending.
+    flight_block_margin : float
+        In a flight, every point of the chain whose toe neither left a surface at the start
+        nor lands at the end keeps at least this clearance from the wall-and-roof block [m]
+        (0: only outside it).  The resolved wall jump otherwise passes the fore toe within
+        millimetres of the wall just before the kick.
     ipopt : dict
         Ipopt options passed through.
     parallel : str
@@ -180,6 +185,7 @@ class ProblemConfig:
     normal_force_margin: float = 0.0
     regular_switches: bool = False
     landing_floor_clearance: float = 0.0
+    flight_block_margin: float = 0.0
     ipopt: Mapping[str, Any] = field(default_factory=dict)
     parallel: str = "serial"
     raw: Mapping[str, Any] = field(default_factory=dict)
@@ -318,7 +324,8 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     prob = _table(cfg, "problem", "problem")
     _keys(prob, {"name", "objective", "weights", "transcription", "degree", "landing_margin",
                  "clearance_smoothing", "description", "torque_rate_weight",
-                 "normal_force_margin", "regular_switches", "landing_floor_clearance"},
+                 "normal_force_margin", "regular_switches", "landing_floor_clearance",
+                 "flight_block_margin"},
           "problem")
     regular = prob.get("regular_switches", False)
     if not isinstance(regular, bool):
@@ -446,6 +453,8 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
         regular_switches=regular,
         landing_floor_clearance=_number(prob.get("landing_floor_clearance", 0.0),
                                         "problem.landing_floor_clearance", nonneg=True),
+        flight_block_margin=_number(prob.get("flight_block_margin", 0.0),
+                                    "problem.flight_block_margin", nonneg=True),
         ipopt=dict(ipopt),
         parallel=parallel,
         raw=dict(cfg),

@@ -178,7 +178,8 @@ def _scales(pm: PhaseModel, cfg: ProblemConfig):
 
 
 def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig, landing: str | None = None,
-                          final_floor_margin: float = 0.0) -> tuple[PathConstraint, ...]:
+                          final_floor_margin: float = 0.0, block_margin: float = 0.0,
+                          margin_chains: tuple[str, ...] = ()) -> tuple[PathConstraint, ...]:
     """No point of the robot inside the floor or the wall-and-roof block.
 
     All points but the pinned toe: ``y >= floor_y``; block clearance ``>= 0`` — exact
@@ -188,7 +189,8 @@ def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig, landing: str | Non
     toe, with ``problem.regular_switches``): that toe's rows hold at the interior points only
     (``landing_clearance``), so that they are not active together with the impact at the end.
     ``final_floor_margin > 0`` [m] adds ``y >= floor_y + margin`` at the phase's final point
-    (``landing_floor_clearance``).
+    (``landing_floor_clearance``).  ``block_margin`` [m]: the points of ``margin_chains`` keep
+    at least this block clearance (``problem.flight_block_margin``).
     """
     from catjump_opt.model.contact import block_clearance
 
@@ -218,7 +220,9 @@ def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig, landing: str | Non
                        np.zeros(len(rows)), np.full(len(rows), np.inf)),
         PathConstraint("block_clearance",
                        ca.Function("block_clearance", [x, u, z, p], [f_block[rows]]),
-                       np.zeros(len(rows)), np.full(len(rows), np.inf)),
+                       np.array([block_margin if POINT_NAMES[keep[i]][0] in margin_chains
+                                 and POINT_NAMES[keep[i]][1] == "_" else 0.0 for i in rows]),
+                       np.full(len(rows), np.inf)),
     )
     if len(rows) < k:
         i = next(i for i in range(k) if i not in rows)
@@ -271,7 +275,8 @@ def _param_bounds(view: CoordinateView, cfg: ProblemConfig, anchor_bounds):
 def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
                 p_bounds: tuple[np.ndarray, np.ndarray] | None = None,
                 x0_bounds=None, released: str | None = None,
-                held_anchor=None, landing: str | None = None) -> PhaseSpec:
+                held_anchor=None, landing: str | None = None,
+                departing: str | None = None) -> PhaseSpec:
     """The :class:`~catjump_opt.ocp.spec.PhaseSpec` of one jump phase.
 
     Parameters
@@ -292,6 +297,10 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
         Double stance only: where the held fore toe stands [m].
     landing : str or None
         Flight only: the toe that lands at its end (used with ``problem.regular_switches``).
+    departing : str or None
+        Flight only: the toe that left its surface at the flight's start.  With
+        ``problem.flight_block_margin`` the chains of neither toe keep that clearance from the
+        wall-and-roof block.
     """
     view, mode = pm.view, pm.mode
     n = view.n
@@ -355,7 +364,9 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
                 0.0, 0.0, where="final"))
     path += list(clearance_constraints(
         pm, cfg, landing if cfg.regular_switches else None,
-        cfg.landing_floor_clearance if last else 0.0))
+        cfg.landing_floor_clearance if last else 0.0,
+        block_margin=cfg.flight_block_margin if pm.config.is_flight else 0.0,
+        margin_chains=tuple(c for c in ("F", "R") if c not in (landing, departing))))
     if released is not None:
         path.append(released_toe_rising(pm, cfg, released))
 

@@ -192,7 +192,9 @@ def build_jump_problem(cfg: ProblemConfig, cache: JumpCache | None = None) -> Ju
                              x0_bounds=x0_bounds, released=released,
                              held_anchor=q0[0:2] if pm.is_double else None,
                              landing=(models[i + 1].view.pinned
-                                      if pm.config.is_flight and i + 1 < len(models) else None))
+                                      if pm.config.is_flight and i + 1 < len(models) else None),
+                             departing=(models[i - 1].view.pinned
+                                        if pm.config.is_flight and i > 0 else None))
         if i == 0 and not pm.config.is_flight and not pm.is_double and n_torque_states(cfg):
             spec_i = replace(spec_i, boundary=spec_i.boundary
                              + start_constraints(pm, cfg, x0_bounds[0][: 2 * pm.n],

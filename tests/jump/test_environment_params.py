@@ -127,3 +127,28 @@ def test_landing_floor_clearance_is_a_final_constraint_of_the_last_phase(cfg):
     raw["problem"]["landing_floor_clearance"] = -0.01
     with pytest.raises(ConfigError, match="problem.landing_floor_clearance"):
         parse_config(raw)
+
+
+def test_flight_block_margin_applies_to_the_chain_that_neither_leaves_nor_lands(cfg):
+    from catjump_opt.config import parse_config
+    from catjump_opt.errors import ConfigError
+
+    raw = dict(cfg.raw)
+    raw["problem"] = dict(raw["problem"], flight_block_margin=0.02)
+    pb = build_jump_problem(parse_config(raw))
+    names = [ph.name for ph in pb.spec.phases]
+    keep = [nm for nm in POINT_NAMES]  # flights pin no toe: every point has a row
+    for name, margin_chain in (("flight1", "F"), ("flight2", None), ("push", None)):
+        ph = pb.spec.phases[names.index(name)]
+        c = next(c for c in ph.path if c.name == "block_clearance")
+        lb = np.asarray(c.lb, dtype=float)
+        if name == "push":
+            assert np.all(lb == 0.0)
+            continue
+        assert lb.size == len(keep)
+        want = [0.02 if (margin_chain and nm.startswith(margin_chain + "_")) else 0.0
+                for nm in keep]
+        np.testing.assert_array_equal(lb, want)
+    raw["problem"]["flight_block_margin"] = "2 cm"
+    with pytest.raises(ConfigError, match="problem.flight_block_margin"):
+        parse_config(raw)
