@@ -257,14 +257,20 @@ def load_reference(run_dir: str | Path, dt: float = 1e-3,
     t_all = table["t"]
     phase_col = np.array(table.phase)
     phases = []
-    for name in table.phases():
+    all_names = list(table.phases())
+    if start_phase is not None and start_phase not in all_names:
+        raise ConfigError("start_phase", f"unknown phase {start_phase!r}; phases: {all_names}")
+    first_kept = all_names.index(start_phase) if start_phase is not None else 0
+    for name in all_names[first_kept:]:  # earlier phases are not followed: not even read
         if name not in phase_info:
             raise CatjumpError(f"{run_dir}: phase {name!r} of trajectory.csv not in solution.json")
         info = phase_info[name]
         mode = _mode_of(info["contact"])
         if len(mode.contacts) > 1:
+            later = all_names[all_names.index(name) + 1:]
+            hint = f"; follow from a later phase: --start-phase {later[0]}" if later else ""
             raise CatjumpError(f"{run_dir}: phase {name!r} has two contacts; tracking supports "
-                               "single-toe stances and flights")
+                               f"single-toe stances and flights{hint}")
         view_name = "minimal" if not mode.contacts else f"pinned_{mode.contacts[0][0]}"
         vmap = maps[view_name]
         idx = np.nonzero(phase_col == name)[0]
@@ -293,11 +299,6 @@ def load_reference(run_dir: str | Path, dt: float = 1e-3,
                                      np.hstack([xq, xd]), uu))
     if not phases:
         raise CatjumpError(f"{run_dir}/trajectory.csv: no rows")
-    if start_phase is not None:
-        names = [p.name for p in phases]
-        if start_phase not in names:
-            raise ConfigError("start_phase", f"unknown phase {start_phase!r}; phases: {names}")
-        phases = phases[names.index(start_phase):]
     first = phases[0]
     q, dq = maps[first.view.name].to_redundant(first.x[0], first.anchor)
     x_init = np.concatenate([q, dq])
