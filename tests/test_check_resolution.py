@@ -1,8 +1,8 @@
 """``catjump check``'s ``resolution`` item: re-integration between knots.
 
 Reference: the flight of :mod:`catjump_opt.track.synthetic` is a simulator output (the hybrid
-simulator's Rosenbrock-W integration in the same redundant coordinates, its own steps), so it obeys the
-dynamics between its rows.  Marking every 5th row as a knot, the check's own RK4 must find
+simulator's Rosenbrock-W integration in the same redundant coordinates, its own steps), so it
+obeys the dynamics between its rows.  Marking every 5th row as a knot, the check's own RK4 must find
 only integration-level drift; a position error planted at one knot must show up there.
 """
 
