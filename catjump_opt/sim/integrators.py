@@ -179,12 +179,12 @@ class Stepper:
         x0 = ca.MX.sym("x0", nx)
         uu = ca.MX.sym("u", nu)
         hh = ca.MX.sym("h")
-        if options.method == "rk4":
-            def f(xx):
-                return ca.reshape(dynamics(ca.reshape(xx, dynamics.size_in(0)),
-                                           ca.reshape(uu, dynamics.size_in(1))), nx, 1)
+        def f(xx):
+            return ca.reshape(dynamics(ca.reshape(xx, dynamics.size_in(0)),
+                                       ca.reshape(uu, dynamics.size_in(1))), nx, 1)
 
-            xf, hs = x0, hh / int(options.n_substeps)
+        xf, hs = x0, hh / int(options.n_substeps)
+        if options.method == "rk4":
             for _ in range(int(options.n_substeps)):
                 k1 = f(xf)
                 k2 = f(xf + hs / 2 * k1)
@@ -192,11 +192,6 @@ class Stepper:
                 k4 = f(xf + hs * k3)
                 xf = xf + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         elif options.method == "rosw":
-            def f(xx):
-                return ca.reshape(dynamics(ca.reshape(xx, dynamics.size_in(0)),
-                                           ca.reshape(uu, dynamics.size_in(1))), nx, 1)
-
-            xf, hs = x0, hh / int(options.n_substeps)
             for _ in range(int(options.n_substeps)):
                 xf = _rosw_step(f, stiff_fn, xf, hs)
         else:
