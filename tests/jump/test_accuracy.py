@@ -8,27 +8,20 @@ defect (and only there).
 
 from __future__ import annotations
 
-import tomllib
-from pathlib import Path
 from types import SimpleNamespace
 
-import casadi as ca
 import numpy as np
 import pytest
+from jump_helpers import integrate_under_ramp
 
-from catjump_opt.config import parse_config
 from catjump_opt.jump.accuracy import integration_errors
-from catjump_opt.jump.problem import build_jump_problem
 from catjump_opt.model.coordinates import redundant_to_minimal
 from catjump_opt.trajectory import Segment, Trajectory
 
-ROOT = Path(__file__).resolve().parents[2]
-
 
 @pytest.fixture(scope="module")
-def flight():
-    raw = tomllib.loads((ROOT / "problems" / "wall_roof_jump.toml").read_text())
-    jp = build_jump_problem(parse_config(raw))
+def flight(wall_jump):
+    jp = wall_jump
     pm = jp.phase("flight1")
     spec = jp.spec.phases[[p.name for p in jp.phases].index("flight1")]
     n = pm.n
@@ -36,16 +29,9 @@ def flight():
     dq0 = np.array([-1.0, 2.0, 0.5, 1.0, -2.0, 0.5, -1.0, 1.5, 0.3])
     a, b = np.array([1.0, -0.5, 0.2, 2.0, 1.0, -1.0]), np.array([-5.0, 3.0, 1.0, 4.0, -2.0, 2.0])
     T = 0.12
-    x = ca.MX.sym("x", 2 * n)
-    t = ca.MX.sym("t")
-    fd = pm.view.forward_dynamics(pm.mode)
-    tau = ca.DM(a) + ca.DM(b) * t
-    ode = {"x": ca.vertcat(x, t), "ode": ca.vertcat(x[n:], fd(x[:n], x[n:], tau, [])[0], 1)}
     N = spec.n_intervals
     grid = np.linspace(0.0, T, 2 * N + 1)  # interval ends and midpoints
-    F = ca.integrator("F", "cvodes", ode, 0.0, grid[1:], {"abstol": 1e-12, "reltol": 1e-12})
-    xs = np.array(F(x0=np.concatenate([q0, dq0, [0.0]]))["xf"]).T
-    X = np.vstack([np.concatenate([q0, dq0]), xs[:, : 2 * n]])
+    X = integrate_under_ramp(pm, np.concatenate([q0, dq0]), grid, a, b)
     U = a + np.outer(grid, b)
     return jp, spec, X, U, grid, n
 

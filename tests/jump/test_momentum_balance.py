@@ -8,40 +8,24 @@ interval amounts to) shows up as a drift of the size of the jump in ``L``.
 
 from __future__ import annotations
 
-import tomllib
-from pathlib import Path
-
-import casadi as ca
 import numpy as np
 import pytest
+from jump_helpers import integrate_under_ramp
 
-from catjump_opt.config import parse_config
 from catjump_opt.jump.accuracy import momentum_balance, momentum_function
-from catjump_opt.jump.problem import build_jump_problem
-from catjump_opt.model.coordinates import redundant_to_pinned
-
-ROOT = Path(__file__).resolve().parents[2]
+from catjump_opt.model.coordinates import redundant_to_minimal, redundant_to_pinned
 
 
 @pytest.fixture(scope="module")
-def push():
-    raw = tomllib.loads((ROOT / "problems" / "wall_roof_jump.toml").read_text())
-    jp = build_jump_problem(parse_config(raw))
-    pm = jp.phase("push")
+def push(wall_jump):
+    pm = wall_jump.phase("push")
     n = pm.n
-    qp, anchor = redundant_to_pinned("R", jp.q0)
+    qp, anchor = redundant_to_pinned("R", wall_jump.q0)
     qp, anchor = np.array(qp).ravel(), np.array(anchor).ravel()
     a = np.array([0.2, -0.3, 0.1, 1.0, 0.5, -0.8])
     b = np.array([5.0, -4.0, 2.0, 30.0, -20.0, 15.0])  # N m / s: the torques ramp
-    x = ca.MX.sym("x", 2 * n)
-    t = ca.MX.sym("t")
-    fd = pm.view.forward_dynamics(pm.mode)
-    tau = ca.DM(a) + ca.DM(b) * t
-    ode = {"x": ca.vertcat(x, t), "ode": ca.vertcat(x[n:], fd(x[:n], x[n:], tau, anchor)[0], 1)}
     grid = np.linspace(0.0, 0.05, 401)
-    F = ca.integrator("F", "cvodes", ode, 0.0, grid[1:], {"abstol": 1e-12, "reltol": 1e-12})
-    xs = np.array(F(x0=np.concatenate([qp, np.zeros(n), [0.0]]))["xf"]).T
-    X = np.vstack([np.concatenate([qp, np.zeros(n)]), xs[:, : 2 * n]])
+    X = integrate_under_ramp(pm, np.concatenate([qp, np.zeros(n)]), grid, a, b, anchor)
     return pm, anchor, grid, X
 
 
@@ -73,24 +57,14 @@ def test_planted_velocity_jump_is_a_drift(push):
     assert (L2 - Lb2)[-1] == pytest.approx(jump, rel=0.05)
 
 
-def test_flight_conserves_momentum_about_the_com_and_a_jump_breaks_it():
-    raw = tomllib.loads((ROOT / "problems" / "wall_roof_jump.toml").read_text())
-    jp = build_jump_problem(parse_config(raw))
-    pm = jp.phase("flight1")
+def test_flight_conserves_momentum_about_the_com_and_a_jump_breaks_it(wall_jump):
+    pm = wall_jump.phase("flight1")
     n = pm.n
-    from catjump_opt.model.coordinates import redundant_to_minimal
-
-    q0 = np.array(redundant_to_minimal(jp.q0, jp.config.robot)).ravel()
+    q0 = np.array(redundant_to_minimal(wall_jump.q0, wall_jump.config.robot)).ravel()
     dq0 = np.array([-1.0, 2.0, 0.5, 1.0, -2.0, 0.5, -1.0, 1.5, 0.3])
-    x = ca.MX.sym("x", 2 * n)
-    t = ca.MX.sym("t")
-    fd = pm.view.forward_dynamics(pm.mode)
-    tau = ca.DM([1.0, -0.5, 0.2, 2.0, 1.0, -1.0]) + ca.DM([-5.0, 3.0, 1.0, 4.0, -2.0, 2.0]) * t
-    ode = {"x": ca.vertcat(x, t), "ode": ca.vertcat(x[n:], fd(x[:n], x[n:], tau, [])[0], 1)}
     grid = np.linspace(0.0, 0.1, 101)
-    F = ca.integrator("F", "cvodes", ode, 0.0, grid[1:], {"abstol": 1e-12, "reltol": 1e-12})
-    xs = np.array(F(x0=np.concatenate([q0, dq0, [0.0]]))["xf"]).T
-    X = np.vstack([np.concatenate([q0, dq0]), xs[:, : 2 * n]])
+    X = integrate_under_ramp(pm, np.concatenate([q0, dq0]), grid,
+                             [1.0, -0.5, 0.2, 2.0, 1.0, -1.0], [-5.0, 3.0, 1.0, 4.0, -2.0, 2.0])
     L, Lb = momentum_balance(pm.view, pm.mode, grid, X, [])
     assert abs(L[0]) > 1e-3
     np.testing.assert_allclose(Lb, L[0])  # nothing to integrate in flight
