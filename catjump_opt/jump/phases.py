@@ -220,8 +220,8 @@ def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig, landing: str | Non
                        np.zeros(len(rows)), np.full(len(rows), np.inf)),
         PathConstraint("block_clearance",
                        ca.Function("block_clearance", [x, u, z, p], [f_block[rows]]),
-                       np.array([block_margin if POINT_NAMES[keep[i]][0] in margin_chains
-                                 and POINT_NAMES[keep[i]][1] == "_" else 0.0 for i in rows]),
+                       np.array([block_margin if POINT_NAMES[keep[i]].split("_")[0]
+                                 in margin_chains else 0.0 for i in rows]),
                        np.full(len(rows), np.inf)),
     )
     if len(rows) < k:

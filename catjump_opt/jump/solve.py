@@ -85,7 +85,7 @@ class JumpSolution:
         """
         cached = self.__dict__.get("_resolution")
         if cached is None:
-            from catjump_opt.jump.accuracy import integration_errors
+            from catjump_opt.jump.accuracy import integration_errors, phase_momentum_balance
 
             try:
                 errs = integration_errors(self.problem, self.result)
@@ -93,8 +93,6 @@ class JumpSolution:
                          else float("nan") for k, e in errs.items()}
             except Exception as exc:  # noqa: BLE001 - reported, never raised from an export
                 worst = {"error": f"{type(exc).__name__}: {exc}"}
-            from catjump_opt.jump.accuracy import phase_momentum_balance
-
             try:
                 drift = {k: b.max_drift for k, b in
                          phase_momentum_balance(self.problem, self.result).items()}

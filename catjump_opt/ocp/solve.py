@@ -421,13 +421,12 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     entry = cache._entry(problem, tr, parallel) if cache is not None else None
     if entry is None:
         nlp = build(problem, tr, parallel=parallel)
-        entry = _CacheEntry(problem, nlp)
+        fp = nlp_fingerprint(nlp) if cache is not None else ""
+        twin = cache._twin(fp, tr, parallel) if cache is not None else None
+        entry = _CacheEntry(problem, nlp, fingerprint=fp,
+                            derivatives=twin.derivatives if twin else {},
+                            solvers=twin.solvers if twin else {})
         if cache is not None:
-            fp = nlp_fingerprint(nlp)
-            twin = cache._twin(fp, tr, parallel)
-            entry = _CacheEntry(problem, nlp, fingerprint=fp,
-                                derivatives=twin.derivatives if twin else {},
-                                solvers=twin.solvers if twin else {})
             cache._store(tr, parallel, entry)
     nlp = entry.nlp
     build_time = time.perf_counter() - t_build

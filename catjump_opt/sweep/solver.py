@@ -35,8 +35,8 @@ class JumpPointSolver:
         When a warm-started solve fails, solve again from the cold-start guess and keep that
         result (a bad neighbour must not make a feasible point look infeasible).
     reuse : bool
-        Keep a :class:`~catjump_opt.jump.problem.JumpCache` in this instance (not pickled:
-        each process that unpickles the solver starts its own), so points that differ only
+        Keep a :class:`~catjump_opt.jump.problem.JumpCache` per process (on the Dask worker,
+        else on this instance; never pickled), so points that differ only
         in the floor, wall or roof share the crouch search, the derivatives and the Ipopt
         instance, and points with the same robot share the coordinate views.
     """
