@@ -63,6 +63,17 @@ def _rk4_step(fd: ca.Function, n: int, p: np.ndarray) -> ca.Function:
                             2 * n, 6)
 
 
+def _chained(step: ca.Function, nx: int, substeps: int) -> ca.Function:
+    """``(x0 (nx), taus (6, substeps + 1), h) -> x`` after ``substeps`` RK4 steps of ``step``."""
+    x0 = ca.MX.sym("x0", nx)
+    taus = ca.MX.sym("taus", 6, substeps + 1)
+    h = ca.MX.sym("h")
+    x = x0
+    for k in range(substeps):
+        x = step(x, taus[:, k], taus[:, k + 1], h)
+    return ca.Function("rk4_chain", [x0, taus, h], [x])
+
+
 def integration_errors(problem: JumpProblem, result, substeps: int = 40,
                        phases=None) -> dict[str, IntervalErrors]:
     """Per phase, the local defect of every mesh interval (see the module docstring).
@@ -97,21 +108,21 @@ def integration_errors(problem: JumpProblem, result, substeps: int = 40,
             x, u, _ = seg.sample(t)
             return x[:, 2 * n: 2 * n + 6] if nt else u
 
-        pos, vel = [], []
-        for a, b in zip(edges[:-1], edges[1:], strict=True):
-            xa = seg.sample([a])[0][0, : 2 * n]
-            xb = seg.sample([b])[0][0, : 2 * n]
-            ts = np.linspace(a, b, substeps + 1)
-            taus = torque(ts)
-            h = (b - a) / substeps
-            xx = ca.DM(xa)
-            for k in range(substeps):
-                xx = step(xx, taus[k], taus[k + 1], h)
-            e = np.array(xx).ravel() - xb
-            pos.append(np.abs(e[:n]).max())
-            vel.append(np.abs(e[n:]).max())
-        out[pm.name] = IntervalErrors(pm.name, edges[:-1].copy(), edges[1:].copy(),
-                                      np.array(pos), np.array(vel))
+        # all intervals and sub-steps in one call: the RK4 steps chained in one Function,
+        # mapped over the intervals (identical arithmetic to stepping each interval alone)
+        a, b = edges[:-1], edges[1:]
+        xa = seg.sample(a)[0][:, : 2 * n]
+        xb = seg.sample(b)[0][:, : 2 * n]
+        s = np.linspace(0.0, 1.0, substeps + 1)
+        ts = a[:, None] + (b - a)[:, None] * s[None, :]
+        taus = torque(ts.ravel()).reshape(len(a), substeps + 1, 6)
+        h = (b - a) / substeps
+        xx = _chained(step, 2 * n, substeps).map(len(a))(
+            xa.T, taus.transpose(2, 0, 1).reshape(6, -1), h[None, :])
+        e = np.array(xx).T - xb
+        pos = np.abs(e[:, :n]).max(axis=1)
+        vel = np.abs(e[:, n:]).max(axis=1)
+        out[pm.name] = IntervalErrors(pm.name, a.copy(), b.copy(), pos, vel)
     return out
 
 
@@ -197,8 +208,7 @@ def momentum_balance(view, mode, t, x, p) -> tuple[np.ndarray, np.ndarray]:
     n = view.n
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float)
-    vals = np.array([[float(v) for v in f(x[i, :n], x[i, n: 2 * n], p)] for i in range(len(t))])
-    L, M = vals[:, 0], vals[:, 1]
+    L, M = (np.array(v).ravel() for v in f.map(len(t))(x[:, :n].T, x[:, n: 2 * n].T, p))
     Lb = L[0] + np.concatenate([[0.0], np.cumsum(0.5 * (M[1:] + M[:-1]) * np.diff(t))])
     return L, Lb
 
