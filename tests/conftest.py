@@ -1,9 +1,19 @@
-"""Shared test set-up: make ``tests/reference.py`` importable from every test folder."""
+"""Shared test set-up: make ``tests/reference.py`` importable from every test folder, and keep
+catjump_opt's on-disk caches (compiled derivatives, selected crouches) in a temporary folder for
+the session, so tests never write to the user's cache nor read what an earlier version left."""
 
+import atexit
+import os
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+_CACHE = tempfile.mkdtemp(prefix="catjump_test_cache_")
+os.environ["CATJUMP_CACHE_DIR"] = _CACHE
+atexit.register(shutil.rmtree, _CACHE, ignore_errors=True)

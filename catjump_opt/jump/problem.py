@@ -76,7 +76,15 @@ def _initial_posture(cfg: ProblemConfig, minimal: CoordinateView) -> tuple[np.nd
     except ImportError:  # pragma: no cover - the module ships with the package
         qm = level_crouch(minimal, DEFAULT_CROUCH, init["rear_toe_x"], cfg.env.floor_y)
         return np.array(minimal.to_redundant(qm, [])).ravel(), "default crouch"
-    return select_initial_posture_for(cfg, minimal, select_initial_posture)
+    from catjump_opt.jump import posture_cache
+
+    key = posture_key(cfg)
+    cached = posture_cache.load(key)
+    if cached is not None:
+        return cached
+    q, source = select_initial_posture_for(cfg, minimal, select_initial_posture)
+    posture_cache.store(key, q, source)
+    return q, source
 
 
 #: The crouch is selected inside the joint limits shrunk by this margin [rad]: the measure
