@@ -154,6 +154,13 @@ class ProblemConfig:
         nor lands at the end keeps at least this clearance from the wall-and-roof block [m]
         (0: only outside it).  The resolved wall jump otherwise passes the fore toe within
         millimetres of the wall just before the kick.
+    impact_start_forces : bool
+        After every touchdown, the stance's toe force at the first instant (the post-impact
+        state, the torques there, the accelerations from the equations of motion as link
+        variables) has a non-negative normal part inside the friction cone
+        (``problem.impact_start_forces``).  Radau puts no collocation point at a phase's
+        start, so otherwise nothing constrains the force there.  Needs torque states
+        (``torque_rate_weight > 0``).
     ipopt : dict
         Ipopt options passed through.
     parallel : str
@@ -186,6 +193,7 @@ class ProblemConfig:
     regular_switches: bool = False
     landing_floor_clearance: float = 0.0
     flight_block_margin: float = 0.0
+    impact_start_forces: bool = False
     ipopt: Mapping[str, Any] = field(default_factory=dict)
     parallel: str = "serial"
     raw: Mapping[str, Any] = field(default_factory=dict)
@@ -325,13 +333,21 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     _keys(prob, {"name", "objective", "weights", "transcription", "degree", "landing_margin",
                  "clearance_smoothing", "description", "torque_rate_weight",
                  "normal_force_margin", "regular_switches", "landing_floor_clearance",
-                 "flight_block_margin"},
+                 "flight_block_margin", "impact_start_forces"},
           "problem")
     regular = prob.get("regular_switches", False)
     if not isinstance(regular, bool):
         raise ConfigError("problem.regular_switches", f"expected true or false, got {regular!r}")
     torque_rate_weight = _number(prob.get("torque_rate_weight", 0.0),
                                  "problem.torque_rate_weight", nonneg=True)
+    start_forces = prob.get("impact_start_forces", False)
+    if not isinstance(start_forces, bool):
+        raise ConfigError("problem.impact_start_forces",
+                          f"expected true or false, got {start_forces!r}")
+    if start_forces and torque_rate_weight == 0:
+        raise ConfigError("problem.impact_start_forces",
+                          "needs torques as states (problem.torque_rate_weight > 0): the torque "
+                          "at a stance's first instant is then a decision variable")
     robot = robot_from_table(_table(cfg, "robot", "robot"))
     env: Environment = environment_from_table(_table(cfg, "environment", "environment"))
 
@@ -455,6 +471,7 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
                                         "problem.landing_floor_clearance", nonneg=True),
         flight_block_margin=_number(prob.get("flight_block_margin", 0.0),
                                     "problem.flight_block_margin", nonneg=True),
+        impact_start_forces=start_forces,
         ipopt=dict(ipopt),
         parallel=parallel,
         raw=dict(cfg),

@@ -24,6 +24,7 @@ import math
 
 import numpy as np
 
+from catjump_opt.jump.links import START_ACCEL_SCALE
 from catjump_opt.jump.phases import n_torque_states
 from catjump_opt.jump.poses import PoseTarget, solve_pose
 from catjump_opt.jump.problem import JumpProblem
@@ -180,6 +181,9 @@ def initial_guess(problem: JumpProblem) -> Guess:
         lo_T, hi_T = pm.config.duration
         T = _mid(lo_T, hi_T, 0.2 if k == _first_single(problem) else 0.1)
         ev = _hermite(qp_a, qp_b, dq_a, dq_b, T)
+        if f"impact_{pm.name}" in links and cfg.impact_start_forces:  # start accelerations
+            links[f"impact_{pm.name}"] = np.concatenate(
+                [links[f"impact_{pm.name}"], ev(0.0)[2] / START_ACCEL_SCALE])
 
         def x_of(s, ev=ev):
             pos, vel, _ = ev(s)

@@ -68,8 +68,29 @@ def lift_off_link(before: PhaseModel, after: PhaseModel, nt: int = 0) -> LinkSpe
     )
 
 
-def impact_link(before: PhaseModel, after: PhaseModel, mu: float, nt: int = 0) -> LinkSpec:
-    """Inelastic touchdown from a flight phase into a stance phase on toe ``c``."""
+#: Scale of the start accelerations among an impact link's variables [rad/s², m/s²]
+#: (``w = ddq0 / START_ACCEL_SCALE``), the collocation's acceleration scale.
+START_ACCEL_SCALE = 200.0
+
+
+def start_accel_names(after: PhaseModel) -> tuple[str, ...]:
+    """Names of an impact link's start-acceleration variables (``impact_start_forces``)."""
+    return tuple(f"dd_{s}_start" for s in after.view.names)
+
+
+def impact_link(before: PhaseModel, after: PhaseModel, mu: float, nt: int = 0,
+                start_forces: bool = False, weight: float = 1.0) -> LinkSpec:
+    """Inelastic touchdown from a flight phase into a stance phase on toe ``c``.
+
+    ``start_forces`` (needs ``nt = 6`` torque states): the link also carries the stance's
+    accelerations at its first instant, ``ddq0 = START_ACCEL_SCALE * w[2:]``, tied to the
+    post-impact state and torques by the equations of motion, and bounds the toe force there
+    (``m (a_com + g)``, in units of ``weight`` = m g [N]): normal part >= 0, inside the
+    friction cone.  A Radau stance has no collocation point at its start; without these rows
+    nothing constrains the force in its first instants (``problem.impact_start_forces``).
+    """
+    if start_forces and nt != 6:
+        raise ValueError("impact_link: start_forces needs the torques as states (nt = 6)")
     minimal = before.view
     chain = after.view.pinned
     n, m = after.n, minimal.n
@@ -94,15 +115,32 @@ def impact_link(before: PhaseModel, after: PhaseModel, mu: float, nt: int = 0) -
     lb = np.concatenate([np.zeros(18), [-np.inf], [0.0, 0.0]])
     ub = np.concatenate([np.zeros(18), [0.0], [np.inf, np.inf]])
     lam_lb = np.where(np.asarray(after.normal) > 0.5, 0.0, -np.inf)
+    w_names, w_lb, w_ub = ("Lambda_x", "Lambda_y"), lam_lb, np.full(2, np.inf)
+    w = Lam
+    if start_forces:
+        acc = ca.SX.sym("ddq0_scaled", n)
+        w = ca.vertcat(Lam, acc)
+        ddq0 = START_ACCEL_SCALE * acc
+        q0, dq0, tau0, anchor = x0[:n], x0[n: 2 * n], x0[2 * n:], X[:2]
+        eom = after.view.implicit_dynamics(after.mode)(q0, dq0, ddq0, tau0, ca.SX(0, 1),
+                                                       anchor)
+        f = after.toe_force()(q0, dq0, ddq0, anchor)
+        fn, ft = ca.dot(nrm, f) / weight, ca.dot(tan, f) / weight
+        g = ca.vertcat(g, eom, fn, mu * fn - ft, mu * fn + ft)
+        lb = np.concatenate([lb, np.zeros(n), np.zeros(3)])
+        ub = np.concatenate([ub, np.zeros(n), np.full(3, np.inf)])
+        w_names += start_accel_names(after)
+        w_lb = np.concatenate([w_lb, np.full(n, -np.inf)])
+        w_ub = np.concatenate([w_ub, np.full(n, np.inf)])
     return LinkSpec(
         name=f"impact_{after.name}",
         before=before.name,
         after=after.name,
-        fn=ca.Function(f"impact_{after.name}", [xf, pb, x0, X, Lam], [g]),
+        fn=ca.Function(f"impact_{after.name}", [xf, pb, x0, X, w], [g]),
         lb=lb,
         ub=ub,
-        w_names=("Lambda_x", "Lambda_y"),
-        w_bounds=(lam_lb, np.full(2, np.inf)),
+        w_names=w_names,
+        w_bounds=(w_lb, w_ub),
     )
 
 

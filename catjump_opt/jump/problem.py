@@ -216,7 +216,8 @@ def build_jump_problem(cfg: ProblemConfig, cache: JumpCache | None = None) -> Ju
             links.append(lift_off_link(before, after, n_torque_states(cfg)))
         else:
             links.append(impact_link(before, after, cfg.env.mu(after.config.surface),
-                                     n_torque_states(cfg)))
+                                     n_torque_states(cfg), start_forces=cfg.impact_start_forces,
+                                     weight=cfg.robot.mass * cfg.robot.g))
     spec = ProblemSpec(phases=tuple(specs), links=tuple(links))
     return JumpProblem(cfg, spec, tuple(models), views, q0, source)
 
