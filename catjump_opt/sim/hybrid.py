@@ -272,6 +272,9 @@ class Simulator:
         span_eps = 1e-12 * max(1.0, abs(tf))
         no_batch_at = math.nan  # start of a period the batch found an event in
         pending = None  # (t, u, d, x_end, g_start, g_end, h) of that period, from the batch
+        # (x_end None: only its input is known; its step was above the error tolerance)
+        tol = self.integrator.tol if self.integrator.adaptive else math.inf
+        err_cap = opts.batch  # batch length cap, short right after a period above ``tol``
         while t < tf - span_eps:
             law = None
             entry = False  # a batch from the first period of a mode segment
@@ -321,6 +324,7 @@ class Simulator:
                 horizon = controller.batch_horizon()
                 if t < horizon < math.inf:
                     n_avail = min(n_avail, math.ceil((horizon - t) / h_b - 1e-9) + 1)
+            n_avail = min(n_avail, err_cap)
             if n_avail >= 2:
                 # K periods are integrated, the first n_use are candidates (the rest, past the
                 # final time, a disturbance switch or the horizon, are discarded)
@@ -337,7 +341,7 @@ class Simulator:
                     D[:, :n_use] = np.array([disturbance(tk) for tk in d_at]).T
                 ng = rt.stepper.n_guards
                 try:
-                    Z, U, G0, G1 = rt.stepper.batch(fn.dense, K)(
+                    Z, U, G0, G1, *E = rt.stepper.batch(fn.dense, K)(
                         np.append(x, t - t_org), h_b, D.ravel(order="F"))
                     Z, U = Z.reshape(K, nx + 1)[:n_use], U.reshape(K, nu)[:n_use]
                     G0, G1 = G0.reshape(K, ng)[:n_use], G1.reshape(K, ng)[:n_use]
@@ -350,6 +354,12 @@ class Simulator:
                     else:
                         k_ok = scan_batch(Z, G0, G1, g_prev_b, armed_b, rt.directions,
                                           opts.max_state_norm, opts.guard_zero_tol)
+                    # periods above the error tolerance are redone (sub-divided) one by one
+                    k_err = _first_above(E[0][:n_use], tol) if E else n_use
+                    k_ok = min(k_ok, k_err)
+                    # errors above tol come in short runs (after the start, events): the
+                    # batches after one are short and lengthen while none is met
+                    err_cap = ERR_CAP_MIN if k_err < n_use else min(err_cap * 4, opts.batch)
                     computed = True
                 except RuntimeError:  # redo period by period, which reports t and mode
                     k_ok, computed = 0, False
@@ -360,6 +370,8 @@ class Simulator:
                         # ... with the batch's values for it (the same law, input and step)
                         pending = (times[k_ok], U[k_ok].copy(), D[:, k_ok].copy(),
                                    Z[k_ok, :nx].copy(), G0[k_ok].copy(), G1[k_ok].copy(), h_b)
+                        if k_ok == k_err:  # its step is redone: only the input is kept
+                            pending = pending[:3] + (None, None, None, h_b)
                 if k_ok > 0:
                     armed, g_prev = armed_b, g_prev_b
                     fresh = False
@@ -391,6 +403,12 @@ class Simulator:
                         k_tick += k_ok
                     n_steps += k_ok
                     continue
+            u_pre = None  # the input of this step, if a batch evaluated it already
+            if pending is not None and pending[0] == t and pending[3] is None:
+                u_pre, d_k = pending[1], pending[2]
+                u_ctrl = u_pre - d_k
+                law_called, fresh = True, True
+                pending = None
             if pending is not None and pending[0] == t:
                 # the period a batch stopped at: its law evaluation, step and guards are known
                 _, u, d_k, x1, g_start, g1, h = pending
@@ -425,7 +443,10 @@ class Simulator:
                     if j < breaks.size:
                         t_next = min(t_next, float(breaks[j]))
                 h = t_next - t
-                u = u_ctrl + disturbance(t) if disturbed else u_ctrl
+                if u_pre is not None:
+                    u = u_pre
+                else:
+                    u = u_ctrl + disturbance(t) if disturbed else u_ctrl
                 fill_inputs(u)
                 x1, g_start, g1 = self._step(rt, x, u, h, t, opts)
                 n_calls += 1
@@ -615,6 +636,12 @@ class Simulator:
         return best_s, best_i, n_total, states.get(best_s)
 
 
+def _first_above(E: np.ndarray, tol: float) -> int:
+    """Index of the first error estimate above ``tol`` (or not finite); ``E.size`` if none."""
+    bad = np.flatnonzero(~(E <= tol))
+    return int(bad[0]) if bad.size else int(E.size)
+
+
 def _batch_law(controller) -> tuple[CompiledController, float] | None:
     """The compiled law a batch may use now and its clock origin, or ``None``."""
     if isinstance(controller, CompiledController):
@@ -624,6 +651,9 @@ def _batch_law(controller) -> tuple[CompiledController, float] | None:
 
 #: Batch lengths above this are multiples of it.
 BATCH_GRAIN = 4
+#: Longest batch right after one cut at a period above the error tolerance (then x4 per
+#: batch without such a cut, up to ``RunOptions.batch``).
+ERR_CAP_MIN = 4
 
 
 def _batch_size(n_avail: int, batch: int) -> int:
