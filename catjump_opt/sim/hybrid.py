@@ -275,6 +275,7 @@ class Simulator:
         # (x_end None: only its input is known; its step was above the error tolerance)
         tol = self.integrator.tol if self.integrator.adaptive else math.inf
         err_cap = opts.batch  # batch length cap, short right after a period above ``tol``
+        err_wait = err_backoff = 0  # single steps before the next batch (repeated cuts at 0)
         while t < tf - span_eps:
             law = None
             entry = False  # a batch from the first period of a mode segment
@@ -324,7 +325,7 @@ class Simulator:
                 horizon = controller.batch_horizon()
                 if t < horizon < math.inf:
                     n_avail = min(n_avail, math.ceil((horizon - t) / h_b - 1e-9) + 1)
-            n_avail = min(n_avail, err_cap)
+            n_avail = min(n_avail, err_cap) if err_wait == 0 else 0
             if n_avail >= 2:
                 # K periods are integrated, the first n_use are candidates (the rest, past the
                 # final time, a disturbance switch or the horizon, are discarded)
@@ -360,6 +361,10 @@ class Simulator:
                     # errors above tol come in short runs (after the start, events): the
                     # batches after one are short and lengthen while none is met
                     err_cap = ERR_CAP_MIN if k_err < n_use else min(err_cap * 4, opts.batch)
+                    # a batch that stops at its first period gave nothing: single steps for
+                    # a while (1, 2, 4, ... periods while it repeats)
+                    err_backoff = min(2 * err_backoff, 64) or 1 if k_err == 0 else 0
+                    err_wait = err_backoff
                     computed = True
                 except RuntimeError:  # redo period by period, which reports t and mode
                     k_ok, computed = 0, False
@@ -525,6 +530,7 @@ class Simulator:
             if not armed.all():
                 armed |= armed_mask(g1, rt.directions, opts.guard_zero_tol)
             n_steps += 1
+            err_wait = max(err_wait - 1, 0)
             record(t, x, rt.mode.name)
             if any(bool(c(t, x, rt.mode.name)) for c in stop_when):
                 status, message = "stop_condition", "a stop condition returned True"

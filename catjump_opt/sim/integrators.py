@@ -254,14 +254,10 @@ class Stepper:
                 step = _jit_sx(step.expand(), {"cse": True}, prefix="sx")
             except RuntimeError:
                 pass  # e.g. an MX linear-solver node: keep the MX graph
+        if self.adaptive and options.refine > 1:  # compiled as a whole below (one C call)
+            step = _refined_function(step, _refinement(step, options, safe), f"astep_{safe}")
         if options.jit:
             step = _jit_step(step, options, safe, [x0, uu, hh])
-        self._base = FastCall(step)  # one attempt: n_substeps sub-steps
-        self._refine = None
-        if self.adaptive and options.refine > 1:
-            self._refine = _refinement(step, options, safe)
-            step = _refined_function(step, self._refine, f"astep_{safe}")
-        self._base_fn = self._base.fn
         self._step = step
         self._guards = guard_fn
         self._fast_step = FastCall(self._step)
@@ -286,7 +282,7 @@ class Stepper:
             d = ca.MX.sym("d", self.nu)
             x, t = z[: self.nx], z[self.nx]
             u = controller(t, x) + d
-            out = _refined_call(self._base_fn, self._refine, x, u, h)  # inline: one MX level
+            out = self._step(x, u, h)
             one = ca.Function("zoh_period", [z, h, d],
                               [ca.vertcat(out[0], t + h), u, *out[1:]])
             self._batches[key] = (FastCall(one.mapaccum("zoh_batch", n)), controller)
@@ -337,7 +333,7 @@ class Stepper:
         while s < h:
             if s + 1.05 * hs >= h:  # the last sub-step ends at h (no sliver after it)
                 hs = h - s
-            xn, _, gn, e = self._base(xc, u, hs)
+            xn, _, gn, e = self._fast_step(xc, u, hs)
             err = float(e[0])
             calls += 1
             if calls > self.options.max_substeps:
