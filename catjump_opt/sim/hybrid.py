@@ -116,8 +116,11 @@ class _ModeRuntime:
             self.fast_project = FastCall(proj) if proj is not None else None
         except ValueError:  # pragma: no cover - sparse outputs
             self.fast_project = None
-        # the fused schemes' step of length 0 is the projection, in the (compiled) step
+        # the fused schemes' step of length 0 is the projection, in the (compiled) step;
+        # with JIT the projection is compiled on its own (a fraction of a step's cost)
         self.zero_step_projects = proj is not None and options.method in ("rk4", "rosw")
+        if self.zero_step_projects and options.jit and self.stepper.fast_project is not None:
+            self.fast_project, self.zero_step_projects = self.stepper.fast_project, False
         self.u_zero = np.zeros(nu)
 
     def guard_values(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:

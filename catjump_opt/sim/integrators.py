@@ -259,6 +259,10 @@ class Stepper:
         if options.jit:
             step = _jit_step(step, options, safe, [x0, uu, hh])
         self._step = step
+        #: the projection alone, compiled (JIT with an SX projection), else ``None``
+        self.fast_project = None
+        if options.jit and fused and project_fn is not None and project_fn.is_a("SXFunction"):
+            self.fast_project = FastCall(_jit_step(project_fn, options, f"proj_{safe}", None))
         self._guards = guard_fn
         self._fast_step = FastCall(self._step)
         self._fast_guards = FastCall(guard_fn) if guard_fn is not None else None
@@ -492,7 +496,7 @@ def _rosw_step(f, stiff_fn: ca.Function | None, x0: ca.MX, h: ca.MX) -> tuple[ca
 def _jit_sx(fn: ca.Function, opts: dict, prefix: str = "jit") -> ca.Function:
     """Copy of an SX Function rebuilt with ``opts`` (common-subexpression elimination, JIT)."""
     ins = [ca.SX.sym(f"i{k}", fn.sparsity_in(k)) for k in range(fn.n_in())]
-    return ca.Function(f"{prefix}_{fn.name()}", ins, fn(*ins), opts)
+    return ca.Function(f"{prefix}_{fn.name()}", ins, fn.call(ins), opts)
 
 
 def stack_guards(guards, nx: int, nu: int, name: str) -> ca.Function | None:
