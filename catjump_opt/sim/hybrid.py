@@ -314,13 +314,7 @@ class Simulator:
                     horizon = controller.batch_horizon()
                     if t < horizon < math.inf:
                         n_cap = min(n_cap, math.ceil((horizon - t) / h_b - 1e-9) + 1)
-                times = [t]
-                tn = t
-                for _ in range(n_cap):
-                    tn = tn + h_b
-                    if tn > limit:
-                        break
-                    times.append(tn)
+                times = _step_times(t, h_b, n_cap, limit)
                 n_avail = len(times) - 1
             if n_avail >= 2 and isinstance(controller, SwitchedController):
                 # stop batches a little after the next event the controller expects (the rest
@@ -643,6 +637,15 @@ class Simulator:
             raise SimulationError(f"event location failed at t={t:.9g} s in mode "
                                   f"{rt.mode.name!r}")
         return best_s, best_i, n_total, states.get(best_s)
+
+
+def _step_times(t: float, h: float, n: int, limit: float) -> list[float]:
+    """``[t, t + h, (t + h) + h, ...]``: at most ``n`` steps, none past ``limit`` [s]; the same
+    sequential sums as single steps ``t += h`` (``numpy.cumsum`` adds in order)."""
+    times = np.full(n + 1, h)
+    times[0] = t
+    times = np.cumsum(times)
+    return times[: int(np.searchsorted(times, limit, side="right"))].tolist()
 
 
 def _first_above(E: np.ndarray, tol: float) -> int:
