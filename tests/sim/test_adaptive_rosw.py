@@ -17,6 +17,7 @@ from catjump_opt.sim import (
     RunOptions,
     Simulator,
 )
+from catjump_opt.sim.hybrid import _step_times
 from catjump_opt.sim.integrators import ROS34PW2_B, ROS34PW2_BHAT, Stepper
 
 
@@ -170,3 +171,18 @@ def test_too_many_sub_steps_is_an_error():
     st = _rosw(dyn, stiff, tol=1e-14, max_substeps=3)
     with pytest.raises(RuntimeError, match="sub-steps"):
         st.step(np.array([0.0, 1.0]), np.zeros(1), 1e-3)
+
+
+def test_batch_step_times_are_the_single_step_sums():
+    """The batch's sample times equal the single-step path's ``t += h`` sums bit for bit."""
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        t, h = float(rng.uniform(0, 1)), float(10 ** rng.uniform(-4, -2))
+        n, limit = int(rng.integers(0, 120)), float(t + rng.uniform(0, 0.3))
+        ref, tn = [t], t
+        for _ in range(n):
+            tn = tn + h
+            if tn > limit:
+                break
+            ref.append(tn)
+        assert _step_times(t, h, n, limit) == ref
