@@ -339,7 +339,7 @@ class Simulator:
                     D[:, :n_use] = np.array([disturbance(tk) for tk in d_at]).T
                 ng = rt.stepper.n_guards
                 try:
-                    Z, U, G0, G1, *E = rt.stepper.batch(fn.dense, K)(
+                    Z, U, G0, G1, *E = rt.stepper.batch(batch_law_function(fn), K)(
                         np.append(x, t - t_org), h_b, D.ravel(order="F"))
                     Z, U = Z.reshape(K, nx + 1)[:n_use], U.reshape(K, nu)[:n_use]
                     G0, G1 = G0.reshape(K, ng)[:n_use], G1.reshape(K, ng)[:n_use]
@@ -652,6 +652,16 @@ def _first_above(E: np.ndarray, tol: float) -> int:
     """Index of the first error estimate above ``tol`` (or not finite); ``E.size`` if none."""
     bad = np.flatnonzero(~(E <= tol))
     return int(bad[0]) if bad.size else int(E.size)
+
+
+def batch_law_function(law: CompiledController) -> ca.Function:
+    """The Function a batch evaluates for ``law``: its own (one call level less per period)
+    when its input ``x`` is a column and its first output a dense column, else
+    ``law.dense``."""
+    fn = law.fn
+    if fn.size2_in(1) == 1 and fn.size2_out(0) == 1 and fn.nnz_out(0) == fn.numel_out(0):
+        return fn
+    return law.dense
 
 
 def _batch_law(controller) -> tuple[CompiledController, float] | None:

@@ -274,7 +274,8 @@ class Stepper:
     def batch(self, controller: ca.Function, n: int) -> FastCall:
         """``n`` ZOH periods in one call: ``(z0 = [x; t], h, D (nu, n)) -> (Z, U, G0, G1[, E])``.
 
-        Each period evaluates ``u = controller(t, x) + d_k``, one step of length ``h`` and the
+        Each period evaluates ``u = controller(t, x)[0] + d_k`` (the first output, a column),
+        one step of length ``h`` and the
         guards at its start and end; ``Z`` (nx + 1, n) holds ``[x; t]`` after each period;
         ``E`` (n,), only with ``options.tol``, the error estimate of each period's (first
         attempt) step.  Built once per (controller, n) with CasADi ``mapaccum``.
@@ -285,7 +286,7 @@ class Stepper:
             h = ca.MX.sym("h")
             d = ca.MX.sym("d", self.nu)
             x, t = z[: self.nx], z[self.nx]
-            u = controller(t, x) + d
+            u = controller.call([t, x])[0] + d  # the first output
             out = self._step(x, u, h)
             one = ca.Function("zoh_period", [z, h, d],
                               [ca.vertcat(out[0], t + h), u, *out[1:]])

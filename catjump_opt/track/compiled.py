@@ -39,7 +39,7 @@ from catjump_opt.model.contact import surface_normal
 from catjump_opt.model.coordinates import redundant_to_minimal
 from catjump_opt.sim.control import CompiledController, SwitchedController
 from catjump_opt.sim.fast_dynamics import chol, chol_solve
-from catjump_opt.sim.hybrid import batch_lengths
+from catjump_opt.sim.hybrid import batch_law_function, batch_lengths
 from catjump_opt.sim.integrators import FastCall
 from catjump_opt.track.controller import SensorNoise, TrackerOptions
 from catjump_opt.track.reference import PhaseReference, Reference, view_indices
@@ -515,6 +515,7 @@ def warm_up(sim, controller, reference: Reference, batch: int, h: float = 5e-4) 
         rt.stepper.step(x, ph.u[0], h)
         for n in batch_sizes(batch):
             try:
-                rt.stepper.batch(law.dense, n)(np.r_[x, 0.0], h, np.zeros(6 * n))
+                rt.stepper.batch(batch_law_function(law), n)(np.r_[x, 0.0], h,
+                                                             np.zeros(6 * n))
             except RuntimeError:  # pragma: no cover - only a warm-up
                 pass
