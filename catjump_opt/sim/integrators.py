@@ -19,6 +19,11 @@ so a single CasADi integrator object integrates any step length ``h`` with ``u``
 
 Fixed-step schemes re-integrating a shorter step (event location) use ``n_substeps`` sub-steps
 of that shorter step, so they are at least as accurate there as on the full step.
+
+``IntegratorOptions(method="rosw", tol=...)`` adds adaptive sub-stepping: the embedded
+second-order solution (``ROS34PW2_BHAT``) estimates each step's error; a step above ``tol`` is
+redone in 4 parts inside the same compiled call and, if still above, by a step-size controller
+(:meth:`Stepper.adaptive_step`).  The input stays held over the whole step.
 The step Function also returns the mode's guard values at the end state, so an accepted step
 costs a single CasADi call.
 """
@@ -318,8 +323,9 @@ class Stepper:
         The step is first taken whole (``n_substeps`` sub-steps and, above ``tol``, the
         compiled refinement into ``refine`` parts: the same call as a batch period); if its
         estimate still exceeds ``tol`` it is redone from ``x`` as sub-steps ``h_j``
-        (each one call, projected at its end) with the first length from the rejected
-        estimate and every further one from the last estimate by
+        (each one call of the same compiled attempt, refinement included, projected at its
+        end) with the first length ``h / refine`` scaled by the rejected estimate and every
+        further one from the last estimate by
         ``h_j * clip(ADAPT_SAFETY (tol / err)^(1/3), ADAPT_SHRINK_MIN, ADAPT_GROW_MAX)``;
         a sub-step above ``tol`` is rejected and retried shorter.  The last sub-step ends
         exactly at ``h``.  Deterministic in ``(x, u, h)`` (event location re-integrates the
