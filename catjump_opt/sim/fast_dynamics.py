@@ -16,14 +16,32 @@ tested to 1e-9 in all 16 modes.
 The same factorisations give the impact map / velocity projection
 ``dq+ = dq - M^{-1} J^T X^{-1} J dq`` and the M-metric Gauss-Newton position step
 ``d = -M^{-1} J^T X^{-1} r``.
+
+Sliding (Coulomb) contacts (``slide = {chain: s}``, ``s = +1/-1`` the sign of the toe's
+tangential velocity along ``surface_tangent``): a sliding toe keeps only its normal row
+``n^T E_c`` in the constraint Jacobian ``J``, and its multiplier ``lambda_n`` acts along
+``A = (n - mu s t)^T E_c`` (the world force on the toe is ``f_n (n - mu s t)``,
+``f_n = -lambda_n``).  The KKT matrix ``[M A^T; J 0]`` is then not symmetric:
+``X = J M^{-1} A^T`` is solved by an LU factorisation without pivoting, with the sticking rows
+(an SPD leading block) first and the sliding rows last (their pivots vanish exactly at a
+Painleve singularity, where every method fails).  The multipliers are returned in the sticking
+layout (two world components per pinned toe, ``lam_v = (n - mu s t) lambda_n`` for a sliding
+toe), so normal forces, guards and impulses read the same way in every mode.
 """
 
 from __future__ import annotations
 
-import casadi as ca
+from collections.abc import Mapping
+from dataclasses import dataclass
 
-from catjump_opt.model.contact import ContactMode
-from catjump_opt.model.robot import RobotModel
+import casadi as ca
+import numpy as np
+
+from catjump_opt.model.contact import ContactMode, surface_normal, surface_tangent
+from catjump_opt.model.robot import CHAIN_OFFSET, RobotModel
+
+#: Sliding toes of a mode: ``{chain: s}`` with ``s = +1 / -1`` (empty: every toe sticks).
+Slide = Mapping[str, int]
 
 
 def chol(A: ca.SX) -> ca.SX:
@@ -71,6 +89,34 @@ def chol_solve(L: ca.SX, B: ca.SX) -> ca.SX:
     return ca.horzcat(*cols) if cols else ca.SX(n, 0)
 
 
+def lu_solve(A: ca.SX, B: ca.SX) -> ca.SX:
+    """Solve ``A Y = B`` by a Doolittle LU factorisation without pivoting (A: (n, n), B: (n, m)).
+
+    For the small nonsymmetric Schur complements of sliding contacts, whose leading block is
+    SPD (see the module docstring); a zero pivot gives a non-finite result.
+    """
+    n = A.shape[0]
+    U = [[A[i, j] for j in range(n)] for i in range(n)]
+    L = [[ca.SX(0) for _ in range(n)] for _ in range(n)]
+    inv = [ca.SX(0)] * n
+    for j in range(n):
+        inv[j] = _reciprocal(U[j][j])
+        for i in range(j + 1, n):
+            L[i][j] = U[i][j] * inv[j]
+            for c in range(j + 1, n):
+                U[i][c] = U[i][c] - L[i][j] * U[j][c]
+    cols = []
+    for c in range(B.shape[1]):
+        z = [None] * n
+        for i in range(n):
+            z[i] = B[i, c] - sum((L[i][k] * z[k] for k in range(i)), ca.SX(0))
+        y = [None] * n
+        for i in reversed(range(n)):
+            y[i] = (z[i] - sum((U[i][k] * y[k] for k in range(i + 1, n)), ca.SX(0))) * inv[i]
+        cols.append(ca.vertcat(*y))
+    return ca.horzcat(*cols) if cols else ca.SX(n, 0)
+
+
 class BlockMassSolver:
     """Solves with the block-diagonal mass matrix ``diag(M_F, M_R)`` (two 6x6 SPD blocks)."""
 
@@ -109,18 +155,101 @@ class SchurKernels:
             self._by_k[k] = ca.Function(f"schur_{k}", [Ms, Js, fs, cs], [Mif - MiJt @ lam, lam])
         return self._by_k[k](M, J, f, c)
 
+    def unsymmetric(self, M, J, A, f, c):
+        """``(y, lam)`` solving ``[M A^T; J 0] [y; lam] = [f; c]`` (``A``, ``J``: (k, 12)).
+
+        ``lam = X^{-1} (J M^{-1} f - c)`` with ``X = J M^{-1} A^T`` by :func:`lu_solve`,
+        ``y = M^{-1} (f - A^T lam)``.  One Function per ``k``, built on first use.
+        """
+        k = J.shape[0]
+        key = ("u", k)
+        if key not in self._by_k:
+            Ms = ca.SX.sym("M", 12, 12)
+            Js = ca.SX.sym("J", k, 12)
+            As = ca.SX.sym("A", k, 12)
+            fs = ca.SX.sym("f", 12)
+            cs = ca.SX.sym("c", k)
+            ms = BlockMassSolver(Ms)
+            MiAt = ms.solve(As.T)
+            Mif = ms.solve(fs)
+            lam = lu_solve(Js @ MiAt, Js @ Mif - cs)
+            self._by_k[key] = ca.Function(f"schur_u_{k}", [Ms, Js, As, fs, cs],
+                                          [Mif - MiAt @ lam, lam])
+        return self._by_k[key](M, J, A, f, c)
+
+
+@dataclass(frozen=True)
+class ContactRows:
+    """Constraint and force rows of the pinned toes of a mode with sliding toes.
+
+    Attributes
+    ----------
+    J : ndarray, shape (k, 12)
+        Constraint rows: two (``x_c``, ``y_c``) per sticking toe (contact order), then one
+        normal row ``n^T E_c`` per sliding toe.
+    A : ndarray, shape (k, 12)
+        Force rows (the generalised force is ``-A^T lam``): equal to ``J`` for sticking toes,
+        ``(n - mu s t)^T E_c`` for sliding toes.
+    L : ndarray, shape (2 n_contacts, k)
+        ``lam_v = L lam``: the multipliers in the sticking layout (world components per toe).
+    """
+
+    J: np.ndarray
+    A: np.ndarray
+    L: np.ndarray
+
+
+def contact_rows(model: RobotModel, mode: ContactMode, slide: Slide) -> ContactRows:
+    """:class:`ContactRows` of ``mode`` with the toes of ``slide`` sliding (``mu`` from
+    ``model.env``)."""
+    contacts = mode.contacts
+    stick = [(i, c, sf) for i, (c, sf) in enumerate(contacts) if not slide.get(c)]
+    sliding = [(i, c, sf) for i, (c, sf) in enumerate(contacts) if slide.get(c)]
+    k = 2 * len(stick) + len(sliding)
+    J, A = np.zeros((k, 12)), np.zeros((k, 12))
+    L = np.zeros((2 * len(contacts), k))
+    r = 0
+    for i, c, _ in stick:
+        o = CHAIN_OFFSET[c]
+        for a in range(2):
+            J[r, o + a] = A[r, o + a] = 1.0
+            L[2 * i + a, r] = 1.0
+            r += 1
+    for i, c, sf in sliding:
+        o = CHAIN_OFFSET[c]
+        n, t = np.array(surface_normal(sf)), np.array(surface_tangent(sf))
+        d = n - model.env.mu(sf) * slide[c] * t
+        J[r, o: o + 2] = n
+        A[r, o: o + 2] = d
+        L[2 * i: 2 * i + 2, r] = d
+        r += 1
+    return ContactRows(J, A, L)
+
+
+def _rows_sx(model: RobotModel, mode: ContactMode, slide: Slide, q):
+    """``(J, A, L)``: full constraint and force rows ``[J_b; J_c]``, ``[J_b; A_c]`` (SX) and
+    the contact multiplier map (DM) of a mode with sliding toes."""
+    rows = contact_rows(model, mode, slide)
+    Jb = model.Jb(q)
+    return ca.vertcat(Jb, ca.DM(rows.J)), ca.vertcat(Jb, ca.DM(rows.A)), ca.DM(rows.L)
+
 
 def _jacobian(model: RobotModel, mode: ContactMode, q):
     return ca.vertcat(model.Jb(q), ca.DM(model.contact_jacobian(mode)))
 
 
 def forward_dynamics_sx(model: RobotModel, mode: ContactMode,
-                        kernels: SchurKernels | None = None) -> ca.Function:
+                        kernels: SchurKernels | None = None,
+                        slide: Slide | None = None) -> ca.Function:
     """``(q, dq, tau) -> (ddq (12), lam_b (3), lam_v (2k))`` as one SX Function.
 
-    Same equations and sign conventions as ``model.forward_dynamics(mode)``.
+    Same equations and sign conventions as ``model.forward_dynamics(mode)``.  With ``slide``
+    (non-empty) the toes it names slide (module docstring); ``lam_v`` keeps the sticking layout
+    (two world components per pinned toe, ``f = -lam_v``).
     """
     kernels = kernels or SchurKernels()
+    if slide:
+        return _forward_dynamics_slide(model, mode, kernels, slide)
     q = ca.SX.sym("q", 12)
     dq = ca.SX.sym("dq", 12)
     tau = ca.SX.sym("tau", 6)
@@ -133,13 +262,45 @@ def forward_dynamics_sx(model: RobotModel, mode: ContactMode,
                        ["q", "dq", "tau"], ["ddq", "lam_b", "lam_v"], {"cse": True})
 
 
+def _forward_dynamics_slide(model: RobotModel, mode: ContactMode, kernels: SchurKernels,
+                            slide: Slide) -> ca.Function:
+    q = ca.SX.sym("q", 12)
+    dq = ca.SX.sym("dq", 12)
+    tau = ca.SX.sym("tau", 6)
+    J, A, L = _rows_sx(model, mode, slide, q)
+    f = (ca.DM(model.B) @ tau - ca.DM(model.friction_vector(mode)) * dq
+         - model.Cdq(q, dq) - model.G(q))
+    c = ca.vertcat(-model.dJb_dq(q, dq), ca.SX.zeros(J.shape[0] - 3, 1))
+    ddq, lam = kernels.unsymmetric(model.M(q), J, A, f, c)
+    return ca.Function(f"fd_sx_{slide_ident(mode, slide)}", [q, dq, tau],
+                       [ddq, lam[:3], L @ lam[3:]], ["q", "dq", "tau"],
+                       ["ddq", "lam_b", "lam_v"], {"cse": True})
+
+
+def slide_ident(mode: ContactMode, slide: Slide) -> str:
+    """Identifier of a mode with sliding toes, e.g. ``'R_wall_slide_Rn'``."""
+    tags = "".join(f"{c}{'p' if s > 0 else 'n'}" for c, s in sorted(slide.items()) if s)
+    return f"{mode.ident}_slide_{tags}" if tags else mode.ident
+
+
 def impact_sx(model: RobotModel, mode_after: ContactMode,
-              kernels: SchurKernels | None = None) -> ca.Function:
+              kernels: SchurKernels | None = None,
+              slide: Slide | None = None) -> ca.Function:
     """``(q, dq_minus) -> (dq_plus, Lambda_b, Lambda_v)`` (perfectly inelastic, eq. 17-19).
 
-    ``[M J^T; J 0] [dq+; Lambda] = [M dq-; 0]``.
+    ``[M J^T; J 0] [dq+; Lambda] = [M dq-; 0]``.  With ``slide``: a sliding impact of the toes
+    it names (normal velocity to zero, tangential impulse ``-mu s Lambda_n``):
+    ``[M A^T; J 0] [dq+; Lambda] = [M dq-; 0]``, ``Lambda_v`` in the sticking layout.
     """
     kernels = kernels or SchurKernels()
+    if slide:
+        q = ca.SX.sym("q", 12)
+        dqm = ca.SX.sym("dq_minus", 12)
+        J, A, L = _rows_sx(model, mode_after, slide, q)
+        M = model.M(q)
+        dqp, Lam = kernels.unsymmetric(M, J, A, M @ dqm, ca.SX.zeros(J.shape[0], 1))
+        return ca.Function(f"impact_sx_{slide_ident(mode_after, slide)}", [q, dqm],
+                           [dqp, Lam[:3], L @ Lam[3:]], {"cse": True})
     q = ca.SX.sym("q", 12)
     dqm = ca.SX.sym("dq_minus", 12)
     J = _jacobian(model, mode_after, q)
@@ -150,28 +311,37 @@ def impact_sx(model: RobotModel, mode_after: ContactMode,
 
 
 def projection_sx(model: RobotModel, mode: ContactMode, residual, n_iter: int = 1,
-                  kernels: SchurKernels | None = None) -> ca.Function:
+                  kernels: SchurKernels | None = None,
+                  slide: Slide | None = None) -> ca.Function:
     """``x (24) -> x`` projected onto the constraints of ``mode`` (see :mod:`.projection`).
 
     ``residual(q)`` gives the position residual rows matching ``[J_b; J_v]``.  Positions:
     ``[M J^T; J 0] [d; mu] = [0; -r]``, ``q += d`` (``n_iter`` times); velocities: the impact
-    map with the same ``J``.
+    map with the same ``J``.  With ``slide`` the sliding toes keep only their normal rows
+    (``J`` of :func:`contact_rows`; ``residual`` must match it): the projection stays the
+    symmetric, least-kinetic-energy one (no friction acts in a projection).
     """
     kernels = kernels or SchurKernels()
     x = ca.SX.sym("x", 24)
     q, dq = x[:12], x[12:]
+
+    def jac(qq):
+        return _rows_sx(model, mode, slide, qq)[0] if slide else _jacobian(model, mode, qq)
+
     for _ in range(n_iter):
-        J = _jacobian(model, mode, q)
+        J = jac(q)
         d, _ = kernels(model.M(q), J, ca.SX.zeros(12, 1), -residual(q))
         q = q + d
-    J = _jacobian(model, mode, q)
+    J = jac(q)
     M = model.M(q)
     dq, _ = kernels(M, J, M @ dq, ca.SX.zeros(J.shape[0], 1))
-    return ca.Function(f"project_sx_{mode.ident}", [x], [ca.vertcat(q, dq)], {"cse": True})
+    name = slide_ident(mode, slide) if slide else mode.ident
+    return ca.Function(f"project_sx_{name}", [x], [ca.vertcat(q, dq)], {"cse": True})
 
 
 def friction_solve_sx(model: RobotModel, mode: ContactMode,
-                      kernels: SchurKernels | None = None) -> ca.Function:
+                      kernels: SchurKernels | None = None,
+                      slide: Slide | None = None) -> ca.Function:
     """The linear solve of a Rosenbrock-W step with the joint friction as its stiff part.
 
     ``(x0 (24), hg, r (24), s (24)) -> (I - hg T)^-1 (r + T s)`` [same units as ``r``] with
@@ -194,9 +364,14 @@ def friction_solve_sx(model: RobotModel, mode: ContactMode,
     q = x0[:12]
     dvec = [float(v) for v in model.friction_vector(mode)]
     D = ca.diag(ca.DM(dvec))
-    J = _jacobian(model, mode, q)
     Mg = model.M(q) + hg * D
     g = ca.DM(dvec) * (hg * r[12:] + s[12:])
-    a, _ = kernels(Mg, J, g, ca.SX.zeros(J.shape[0], 1))
-    return ca.Function(f"friction_solve_{mode.ident}", [x0, hg, r, s],
+    if slide:
+        J, A, _ = _rows_sx(model, mode, slide, q)
+        a, _ = kernels.unsymmetric(Mg, J, A, g, ca.SX.zeros(J.shape[0], 1))
+    else:
+        J = _jacobian(model, mode, q)
+        a, _ = kernels(Mg, J, g, ca.SX.zeros(J.shape[0], 1))
+    name = slide_ident(mode, slide) if slide else mode.ident
+    return ca.Function(f"friction_solve_{name}", [x0, hg, r, s],
                        [ca.vertcat(r[:12], r[12:] - a)], ["x0", "hg", "r", "s"], ["k"])

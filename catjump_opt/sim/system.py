@@ -152,47 +152,73 @@ class HybridSystem:
     Parameters
     ----------
     modes : tuple of Mode
-        All modes; names must be unique and every ``next_mode`` must exist.
+        The modes built up front; names must be unique and every ``next_mode`` must exist
+        (among these or the lazy ones).
     nx, nu : int
         State and input dimensions (checked against each mode's dynamics).
+    lazy : Mapping
+        ``name -> builder () -> Mode`` of modes built on first use (:meth:`mode`), e.g. the
+        rarely visited sliding-contact modes of the robot; each is built once per system and
+        checked like the others.
     """
 
     modes: tuple[Mode, ...]
     nx: int
     nu: int
+    lazy: Mapping[str, Callable[[], Mode]] = field(default_factory=dict, repr=False)
     _by_name: Mapping[str, Mode] = field(init=False, repr=False, compare=False)
+    _built: dict[str, Mode] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         modes = tuple(self.modes)
         object.__setattr__(self, "modes", modes)
         by_name: dict[str, Mode] = {}
         for m in modes:
-            if m.name in by_name:
+            if m.name in by_name or m.name in self.lazy:
                 raise ConfigError(f"modes[{m.name}]", "duplicate mode name")
             by_name[m.name] = m
-            f = m.dynamics
-            if f.size1_in(0) * f.size2_in(0) != self.nx or f.nnz_out(0) > self.nx or (
-                f.size1_out(0) * f.size2_out(0) != self.nx
-            ):
-                raise ConfigError(f"mode[{m.name}].dynamics",
-                                  f"x and xdot must have {self.nx} elements")
-            if f.size1_in(1) * f.size2_in(1) != self.nu:
-                raise ConfigError(f"mode[{m.name}].dynamics", f"u must have {self.nu} elements")
-        for m in modes:
-            for g in m.guards:
-                if g.next_mode is not None and g.next_mode not in by_name:
-                    raise ConfigError(f"mode[{m.name}].guard[{g.name}].next_mode",
-                                      f"unknown mode {g.next_mode!r}; known: {sorted(by_name)}")
+            self._check_sizes(m)
         object.__setattr__(self, "_by_name", by_name)
+        object.__setattr__(self, "_built", {})
+        for m in modes:
+            self._check_next_modes(m)
+
+    def _check_sizes(self, m: Mode) -> None:
+        f = m.dynamics
+        if f.size1_in(0) * f.size2_in(0) != self.nx or f.nnz_out(0) > self.nx or (
+            f.size1_out(0) * f.size2_out(0) != self.nx
+        ):
+            raise ConfigError(f"mode[{m.name}].dynamics",
+                              f"x and xdot must have {self.nx} elements")
+        if f.size1_in(1) * f.size2_in(1) != self.nu:
+            raise ConfigError(f"mode[{m.name}].dynamics", f"u must have {self.nu} elements")
+
+    def _check_next_modes(self, m: Mode) -> None:
+        for g in m.guards:
+            if g.next_mode is not None and g.next_mode not in self._by_name \
+                    and g.next_mode not in self.lazy:
+                raise ConfigError(f"mode[{m.name}].guard[{g.name}].next_mode",
+                                  f"unknown mode {g.next_mode!r}; known: "
+                                  f"{sorted(self._by_name)} (and {len(self.lazy)} lazy modes)")
 
     def mode(self, name: str) -> Mode:
-        """The mode called ``name``; :class:`ConfigError` if unknown."""
-        try:
-            return self._by_name[name]
-        except KeyError:
-            raise ConfigError("mode", f"unknown mode {name!r}; known: {sorted(self._by_name)}")\
-                from None
+        """The mode called ``name`` (a lazy one is built on first use); :class:`ConfigError` if
+        unknown."""
+        m = self._by_name.get(name) or self._built.get(name)
+        if m is not None:
+            return m
+        if name not in self.lazy:
+            raise ConfigError("mode", f"unknown mode {name!r}; known: {sorted(self._by_name)}"
+                              f" (and {len(self.lazy)} lazy modes)")
+        m = self.lazy[name]()
+        if m.name != name:
+            raise ConfigError(f"lazy[{name}]", f"builder returned mode {m.name!r}")
+        self._check_sizes(m)
+        self._check_next_modes(m)
+        self._built[name] = m
+        return m
 
     @property
     def mode_names(self) -> tuple[str, ...]:
-        return tuple(m.name for m in self.modes)
+        """Names of the modes built up front, then of the lazy ones."""
+        return tuple(m.name for m in self.modes) + tuple(self.lazy)

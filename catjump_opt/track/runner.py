@@ -105,6 +105,10 @@ class RunSettings:
         simulation and not first-call costs (page faults of compiled code, lazily initialised
         Functions of the impact maps, modes met off the reference).  Costs one more
         simulation (a few ms compiled).
+    sliding : bool
+        Coulomb sliding contacts in the plant (``build_robot_hybrid(sliding=True)``, default):
+        a toe whose no-slip force or impulse leaves the friction cone slides instead of
+        stopping the run with a contact paradox; ``False``: the paper's no-slip contacts.
     """
 
     control_dt: float = 1e-3
@@ -121,6 +125,7 @@ class RunSettings:
     jit_flags: tuple = ("-O3", "-march=native")
     n_projection_iter: int = 1
     substeps: int | None = None
+    sliding: bool = True
 
     def __post_init__(self) -> None:
         if self.integrator not in DEFAULT_STEP:
@@ -235,7 +240,8 @@ def tracking_criterion(phase_errors: dict, weights: np.ndarray | None = None) ->
 def make_simulator(reference: Reference, plant: PlantSpec, settings: RunSettings):
     """``(RobotHybrid, Simulator)`` of the plant (reuse across trials on the same plant)."""
     hy = build_robot_hybrid(plant.params(reference.params), reference.env,
-                            n_projection_iter=settings.n_projection_iter)
+                            n_projection_iter=settings.n_projection_iter,
+                            sliding=settings.sliding)
     sim = Simulator(hy.system, settings.integrator_options())
     return hy, sim
 
