@@ -252,7 +252,8 @@ class Simulator:
                 i -= 1
 
         def control(t: float, xv: np.ndarray, m: str) -> np.ndarray:
-            uc = np.asarray(controller(t, xv, m), dtype=float).reshape(-1)
+            shown = self.runtime(m).mode.control_label or m  # Mode.control_label
+            uc = np.asarray(controller(t, xv, shown), dtype=float).reshape(-1)
             if uc.size != nu or not math.isfinite(float(uc.sum())):
                 raise SimulationError(
                     f"controller returned {uc!r} (need {nu} finite values) at t={t:.9g} s "

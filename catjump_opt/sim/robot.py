@@ -307,7 +307,8 @@ class _Parts:
         dyn = ca.Function(f"dyn_{st.ident}", [x, u], [ca.vertcat(dq, self.fd(st)(q, dq, u)[0])])
         return Mode(st.label, dyn, self.guards(st, x, u),
                     project=self.projection(st) if self.project else None,
-                    stiff=friction_solve_sx(self.model, st.mode, self.kernels, dict(st.slide)))
+                    stiff=friction_solve_sx(self.model, st.mode, self.kernels, dict(st.slide)),
+                    control_label=st.mode.label if st.slide else None)
 
     def guards(self, st: ContactState, x, u) -> tuple[Guard, ...]:
         """Touchdown, lift-off (and slip / edge) guards of ``st`` (see the module docstring).

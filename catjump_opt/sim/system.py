@@ -122,6 +122,11 @@ class Mode:
         approximation of the stiff part of the Jacobian ``df/dx`` at ``x0`` (e.g. the joint
         friction, :func:`catjump_opt.sim.fast_dynamics.friction_solve_sx`).  ``None``: ``T = 0``
         (the scheme is then an explicit third-order Runge-Kutta method).  Other schemes ignore it.
+    control_label : str or None
+        The mode label the controller is called with (``None``: ``name``), e.g. the robot's
+        sliding modes show their contact set (``'R:wall~up'`` -> ``'R:wall'``), so a tracker
+        that switches phases on contact changes is not disturbed by stick/slide switches.
+        Results, events and stop conditions keep ``name``.
     """
 
     name: str
@@ -129,6 +134,7 @@ class Mode:
     guards: tuple[Guard, ...] = ()
     project: Any = None
     stiff: Any = None
+    control_label: str | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.dynamics, ca.Function):

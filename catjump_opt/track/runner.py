@@ -13,7 +13,11 @@ the run did not fail, and no robot point penetrated the floor or the wall-and-ro
 than ``penetration_tol`` up to then.  ``landed_at_end`` applies the same test at the very end
 of the reference: the solved wall-and-roof jump ends with the rear toe 4 mm above the floor and
 descending, so a run a millisecond late meets the floor there — the margin keeps that arrival,
-which belongs to the next motion, from counting as a failed landing.
+which belongs to the next motion, from counting as a failed landing.  With sliding contacts
+(``RunSettings.sliding``) the mode labels compare without their slide tags
+(:func:`~catjump_opt.sim.robot.contact_label`): a fore toe sliding on the roof (``F:roof~left``)
+is on the roof, and a touchdown into a sliding mode is a touchdown on that surface; the
+landing error is still measured at the touchdown point.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ from catjump_opt.errors import ConfigError, SimulationError
 from catjump_opt.model.robot import CHAIN_OFFSET, robot_points
 from catjump_opt.sim import ControlSchedule, IntegratorOptions, RunOptions, Simulator
 from catjump_opt.sim.result import SimResult
-from catjump_opt.sim.robot import RobotHybrid, build_robot_hybrid
+from catjump_opt.sim.robot import RobotHybrid, build_robot_hybrid, contact_label
 from catjump_opt.track.controller import (
     OpenLoopController,
     PhaseTracker,
@@ -382,15 +386,17 @@ def evaluate(reference: Reference, controller: str, plant: PlantSpec, res: SimRe
         touch = [e for e in res.events
                  if e.kind == "touchdown" and chain is not None
                  and e.name.startswith(f"touchdown:{chain}:")
-                 and last.mode.label in (e.mode_after,)]
+                 and contact_label(e.mode_after) == last.mode.label]
         if touch:
             e = touch[-1]
             o = CHAIN_OFFSET[chain]
             landing_error = float(np.linalg.norm(e.x_minus[o: o + 2] - last.anchor))
         ok = res.status == "t_final"
         landed = (ok and any(e.t <= t_judge for e in touch) and i_judge >= 0
-                  and res.mode[i_judge] == last.label and pen_judge <= penetration_tol)
-        landed_end = ok and bool(touch) and final_mode == last.label and pen <= penetration_tol
+                  and contact_label(res.mode[i_judge]) == last.label
+                  and pen_judge <= penetration_tol)
+        landed_end = (ok and bool(touch) and contact_label(final_mode) == last.label
+                      and pen <= penetration_tol)
     return RunMetrics(
         seed=int(plant.seed), controller=controller, landed=landed, landed_at_end=landed_end,
         landing_error_m=landing_error, max_tracking_error=max_err, rms_tracking_error=rms_err,
