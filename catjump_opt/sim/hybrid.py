@@ -492,10 +492,15 @@ class Simulator:
                     raise SimulationError(
                         f"more than {opts.max_events} events (Zeno behaviour?) at t={te:.9g} s "
                         f"in mode {new_mode!r}")
+                keep_u = not guard.resample and (rt_new.mode.control_label or new_mode) == (
+                    rt.mode.control_label or rt.mode.name)  # Guard.resample
                 rt, x, t = rt_new, xp, te
                 record(t, x, new_mode)
-                # a SwitchedController picks its law for the new mode in a Python call
-                law_called = not isinstance(controller, SwitchedController)
+                if keep_u:
+                    fresh = True  # the controller sees the same label: u_ctrl stays
+                else:
+                    # a SwitchedController picks its law for the new mode in a Python call
+                    law_called = not isinstance(controller, SwitchedController)
                 g_prev = None
                 armed = None  # set from the first step's start values
                 continue

@@ -356,12 +356,13 @@ class _Parts:
                 extra.append(Guard(f"slip:{chain}:{s}",
                                    ca.Function(f"cone_{chain}_{s}", [x, u], [margin]), -1,
                                    None, _transition_reset(self, st, chain), kind="slip",
-                                   fire_on_entry=True))
+                                   fire_on_entry=True, resample=False))
             else:
                 v_t = t_[0] * dq[o] + t_[1] * dq[o + 1]
                 extra.append(Guard(f"stick:{chain}:{s}",
                                    ca.Function(f"vt_{chain}_{s}", [x, u], [sg * v_t]), -1,
-                                   None, _transition_reset(self, st, chain), kind="stick"))
+                                   None, _transition_reset(self, st, chain), kind="stick",
+                                   resample=False))
                 extra.extend(self._edge_guards(st, chain, s, x, u))
         return tuple(guards + extra)
 

@@ -80,6 +80,13 @@ class Guard:
         Fire at once when the run starts, or a mode is entered, with this guard already past
         zero in its direction (by more than ``RunOptions.guard_zero_tol``), instead of waiting
         for a crossing; e.g. a contact that would have to pull is released immediately.
+    resample : bool
+        Re-evaluate the controller right after this event (continuous schedule; a
+        ``SwitchedController`` re-picks its law), as after every event by default.  ``False``
+        keeps the input if the event leaves the mode label the controller sees
+        (``Mode.control_label``) unchanged, e.g. the robot's stick/slip transitions (identity
+        resets): re-sampling a noisy or switching controller there would only make the contact
+        chatter.
     """
 
     name: str
@@ -90,6 +97,7 @@ class Guard:
     terminal: bool = False
     kind: str = "event"
     fire_on_entry: bool = False
+    resample: bool = True
 
     def __post_init__(self) -> None:
         if self.direction not in (-1, 0, 1):
