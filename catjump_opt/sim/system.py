@@ -81,12 +81,13 @@ class Guard:
         zero in its direction (by more than ``RunOptions.guard_zero_tol``), instead of waiting
         for a crossing; e.g. a contact that would have to pull is released immediately.
     resample : bool
-        Re-evaluate the controller right after this event (continuous schedule; a
-        ``SwitchedController`` re-picks its law), as after every event by default.  ``False``
-        keeps the input if the event leaves the mode label the controller sees
-        (``Mode.control_label``) unchanged, e.g. the robot's stick/slip transitions (identity
-        resets): re-sampling a noisy or switching controller there would only make the contact
-        chatter.
+        ``True`` (default): the controller is re-evaluated after the reset (continuous
+        schedule; a ``SwitchedController`` re-picks its law), as after every event.
+        ``False`` (identity resets such as the robot's stick/slip transitions): it is evaluated
+        at the event state *before* the reset, which then sees the input applied after the
+        event, and is not evaluated again if the mode label it sees (``Mode.control_label``)
+        is unchanged.  Choosing the next mode with the pre-event input, then re-sampling a
+        noisy controller, made the contact chatter.
     """
 
     name: str

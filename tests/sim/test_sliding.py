@@ -376,30 +376,38 @@ def test_rosenbrock_w_follows_a_slide_with_joint_friction(view):
     assert math.isclose(a.x[-1, 6], b.x[-1, 6], abs_tol=1e-6)  # toe x, measured 2e-8 m
 
 
-def test_engine_keeps_the_input_across_a_non_resampling_event_with_the_same_label():
-    # generic engine: a double integrator switching from mode "a" to "b" at x = 0.3; both
-    # show the controller the label "ab" (Mode.control_label)
+def test_engine_evaluates_the_controller_before_a_non_resampling_reset():
+    # generic engine: a double integrator switching from mode "a" to "b" at x = 0.3 (an
+    # identity reset that records the input it sees); both modes show the controller the
+    # label "ab" (Mode.control_label); the controller's output is its call time
     import casadi as ca
 
-    from catjump_opt.sim import Guard, HybridSystem, Mode
+    from catjump_opt.sim import Guard, HybridSystem, Mode, Reset
 
     x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
-    f = ca.Function("f", [x, u], [ca.vertcat(x[1], u)])
-    seen = {}
+    f = ca.Function("f", [x, u], [ca.vertcat(x[1], 1.0 + 0 * u)])
     for resample in (True, False):
-        g = Guard("half", ca.Function("g", [x, u], [0.3 - x[0]]), -1, "b", resample=resample)
+        seen_by_reset = []
+
+        def reset(xm, um, seen=seen_by_reset):
+            seen.append(float(um[0]))
+            return Reset(xm.copy())
+
+        g = Guard("half", ca.Function("g", [x, u], [0.3 - x[0]]), -1, "b", reset,
+                  resample=resample)
         system = HybridSystem((Mode("a", f, (g,), control_label="ab"),
                                Mode("b", f, control_label="ab")), nx=2, nu=1)
         calls = []
 
         def ctrl(t, xv, m, calls=calls):
             calls.append((t, m))
-            return np.array([1.0])
+            return np.array([t])
 
         res = Simulator(system, RK4).run(np.zeros(2), "a", (0.0, 1.5), ctrl,
                                          ControlSchedule.continuous(0.1))
         te = res.events[0].t
-        assert te == pytest.approx(math.sqrt(0.6), abs=1e-9)  # x = t^2 / 2 under u = 1
+        assert te == pytest.approx(math.sqrt(0.6), abs=1e-9)  # x = t^2 / 2
         assert {m for _, m in calls} == {"ab"} and set(res.mode) == {"a", "b"}
-        seen[resample] = [t for t, _ in calls if abs(t - te) < 1e-12]
-    assert len(seen[True]) == 1 and seen[False] == []
+        assert len([t for t, _ in calls if abs(t - te) < 1e-12]) == 1  # once at the event
+        # the reset sees the input evaluated at the event (False) or the held one (True)
+        assert seen_by_reset == [pytest.approx(te if not resample else 0.7)]
