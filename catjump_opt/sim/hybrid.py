@@ -264,6 +264,7 @@ class Simulator:
         record(t, x, mode)
         u_ctrl = control(t, x, mode)
         fresh = True  # u_ctrl was just evaluated at t
+        held = False  # u_ctrl was kept across an event (Guard.resample): one single step first
         law_called = True  # the controller was called in the current mode segment
         k_tick = 1
         g_prev: np.ndarray | None = None  # guards at the end of the previous accepted step
@@ -277,7 +278,7 @@ class Simulator:
             law = None
             entry = False  # a batch from the first period of a mode segment
             if (use_batch and armed is None and g_prev is None and pending is None
-                    and schedule.kind == "continuous" and t != no_batch_at
+                    and schedule.kind == "continuous" and t != no_batch_at and not held
                     and isinstance(controller, SwitchedController)
                     and not rt.python_guards and not rt.python_project):
                 # the Python call that picks the law of the segment, then a batch that starts
@@ -417,7 +418,7 @@ class Simulator:
                     law_called = True
                     k_tick = int(math.floor((t - t0) / schedule.period + 1e-9)) + 1
             if recomputed:
-                fresh = False
+                fresh = held = False
                 t_next = min(tf, t + max_step)
                 if schedule.kind == "zoh":
                     t_next = min(t_next, t0 + k_tick * schedule.period)
@@ -473,12 +474,6 @@ class Simulator:
                     status, message = "terminal_event", f"terminal guard {guard.name!r}"
                     t = te
                     break
-                if not guard.resample and schedule.kind == "continuous" and s_best > 0.0:
-                    # Guard.resample=False: the controller is evaluated at the event state
-                    # first, so that the reset sees the input applied after the event
-                    u_ctrl = control(te, xe, rt.mode.name)
-                    law_called = True
-                    u = u_ctrl + disturbance(te) if disturbed else u_ctrl
                 try:
                     res = guard.reset(xe, u) if guard.reset is not None else Reset(xe.copy())
                 except SimulationError as e:
@@ -503,7 +498,9 @@ class Simulator:
                 rt, x, t = rt_new, xp, te
                 record(t, x, new_mode)
                 if keep_u:
-                    fresh = True  # u_ctrl was evaluated at te for the same label: it stays
+                    # the controller sees the same label: u_ctrl stays for one single step
+                    # (a batch would re-evaluate the law at t)
+                    fresh = held = True
                 else:
                     # a SwitchedController picks its law for the new mode in a Python call
                     law_called = not isinstance(controller, SwitchedController)

@@ -786,16 +786,16 @@ def _touchdown_reset(parts: _Parts, before: ContactState, chain: str, surface: s
 
 def _transition_reset(parts: _Parts, before: ContactState, chain: str):
     """Reset of a stick -> slide (cone margin zero) or slide -> stick (``v_t`` zero) event of
-    toe ``chain``: the state is unchanged; the mode is the first consistent one in which
-    ``chain`` leaves its present state (the other toe first kept as it is)."""
+    toe ``chain``: the state is unchanged; the mode is the first consistent one (the other toe
+    first kept as it is)."""
     sg = before.sign(chain)
 
     def reset(xm: np.ndarray, u: np.ndarray) -> Reset:
         pinned = before.mode
+        # the toe is at rest tangentially: stick, slide (opposite to its no-slip force first)
+        # or lift off, whichever is consistent with the input applied after the event (it may
+        # differ from the one that moved the guard: Guard.resample=False)
         opts = _toe_options(parts, pinned, xm, u)
-        # leaving stick: slide (opposite to the no-slip force first) or lift off; a sliding
-        # toe whose v_t reached zero: stick, slide back or lift off
-        opts[chain] = [o for o in opts[chain] if o != 0] if sg == 0 else [0, -sg, None]
         kept = {c: [before.sign(c)] for c in opts if c != chain}
         st = _select_contacts(parts, pinned, xm, u, {**opts, **kept}) \
             or _select_contacts(parts, pinned, xm, u, opts)

@@ -81,13 +81,14 @@ class Guard:
         zero in its direction (by more than ``RunOptions.guard_zero_tol``), instead of waiting
         for a crossing; e.g. a contact that would have to pull is released immediately.
     resample : bool
-        ``True`` (default): the controller is re-evaluated after the reset (continuous
-        schedule; a ``SwitchedController`` re-picks its law), as after every event.
-        ``False`` (identity resets such as the robot's stick/slip transitions): it is evaluated
-        at the event state *before* the reset, which then sees the input applied after the
-        event, and is not evaluated again if the mode label it sees (``Mode.control_label``)
-        is unchanged.  Choosing the next mode with the pre-event input, then re-sampling a
-        noisy controller, made the contact chatter.
+        ``True`` (default): the controller is re-evaluated right after the event (continuous
+        schedule; a ``SwitchedController`` re-picks its law), as after every event.  ``False``
+        (identity resets such as the robot's stick/slip transitions): if the mode label the
+        controller sees (``Mode.control_label``) is unchanged, the input is kept until the next
+        regular evaluation, so the reset's choice of mode (made with that input) stays
+        consistent; re-evaluating a noisy or feedback controller right after each stick/slip
+        switch made the contact chatter (and, at a feedback-held cone boundary, accumulate
+        events).
     """
 
     name: str

@@ -110,9 +110,11 @@ class RunSettings:
         Functions of the impact maps, modes met off the reference).  Costs one more
         simulation (a few ms compiled).
     sliding : bool
-        Coulomb sliding contacts in the plant (``build_robot_hybrid(sliding=True)``, default):
-        a toe whose no-slip force or impulse leaves the friction cone slides instead of
-        stopping the run with a contact paradox; ``False``: the paper's no-slip contacts.
+        Coulomb sliding contacts in the plant (``build_robot_hybrid(sliding=True)``): a toe
+        whose no-slip force or impulse leaves the friction cone slides instead of stopping
+        the run with a contact paradox.  ``False`` (default): the paper's no-slip contacts,
+        the model the references and their tests were made with (the synthetic landing's
+        no-slip impulse lies outside the cone, so it slides with ``True``).
     """
 
     control_dt: float = 1e-3
@@ -129,7 +131,7 @@ class RunSettings:
     jit_flags: tuple = ("-O3", "-march=native")
     n_projection_iter: int = 1
     substeps: int | None = None
-    sliding: bool = True
+    sliding: bool = False
 
     def __post_init__(self) -> None:
         if self.integrator not in DEFAULT_STEP:

@@ -376,7 +376,7 @@ def test_rosenbrock_w_follows_a_slide_with_joint_friction(view):
     assert math.isclose(a.x[-1, 6], b.x[-1, 6], abs_tol=1e-6)  # toe x, measured 2e-8 m
 
 
-def test_engine_evaluates_the_controller_before_a_non_resampling_reset():
+def test_engine_keeps_the_input_across_a_non_resampling_event_with_the_same_label():
     # generic engine: a double integrator switching from mode "a" to "b" at x = 0.3 (an
     # identity reset that records the input it sees); both modes show the controller the
     # label "ab" (Mode.control_label); the controller's output is its call time
@@ -408,6 +408,9 @@ def test_engine_evaluates_the_controller_before_a_non_resampling_reset():
         te = res.events[0].t
         assert te == pytest.approx(math.sqrt(0.6), abs=1e-9)  # x = t^2 / 2
         assert {m for _, m in calls} == {"ab"} and set(res.mode) == {"a", "b"}
-        assert len([t for t, _ in calls if abs(t - te) < 1e-12]) == 1  # once at the event
-        # the reset sees the input evaluated at the event (False) or the held one (True)
-        assert seen_by_reset == [pytest.approx(te if not resample else 0.7)]
+        assert seen_by_reset == [pytest.approx(0.7)]  # the input of the step it fired in
+        at_event = [t for t, _ in calls if abs(t - te) < 1e-12]
+        # re-evaluated right after the event, or kept until te + 0.1 (the next regular call)
+        assert at_event == ([te] if resample else [])
+        k = int(np.flatnonzero(res.t == te)[-1])  # the post-event sample
+        assert res.u[k, 0] == pytest.approx(te if resample else 0.7)
