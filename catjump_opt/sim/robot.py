@@ -699,6 +699,24 @@ def _select_contacts(parts: _Parts, pinned: ContactMode, x: np.ndarray, u: np.nd
     return None
 
 
+def _jam(parts: _Parts, pinned: ContactMode, x: np.ndarray, u: np.ndarray
+         ) -> tuple[ContactState | None, np.ndarray, np.ndarray]:
+    """Dynamic jamming: no contact set is consistent while a pinned toe slides.
+
+    The toes are stopped by the no-slip impact map (an impact without collision, Genot &
+    Brogliato 1999; its tangential impulse may exceed ``mu`` times the normal one, the price of
+    continuing), which also changes the velocity-dependent forces, and the contact set is
+    chosen again at rest.  Returns ``(state or None, x+, Lambda_v)``; ``None`` if no toe
+    slides or nothing is consistent after the impulse either.
+    """
+    if not any(abs(_toe_nt(x, x[NQ:], c, sf)[1]) > STICK_SPEED for c, sf in pinned.contacts):
+        return None, x, np.zeros(2 * len(pinned.contacts))
+    dqp, _, Lam_v = parts.fast("impact", ContactState(pinned))(x[:NQ], x[NQ:])
+    xp = np.concatenate([x[:NQ], dqp])
+    return _select_contacts(parts, pinned, xp, u, _toe_options(parts, pinned, xp, u)), xp, \
+        np.asarray(Lam_v).ravel()
+
+
 def _no_slip_release(parts: _Parts, after: ContactMode, xp: np.ndarray, u: np.ndarray
                      ) -> tuple[ContactMode, dict[str, str]]:
     """The paper's rule at once (the no-slip model's choice): a pinned toe that would pull
@@ -778,6 +796,9 @@ def _touchdown_reset(parts: _Parts, before: ContactState, chain: str, surface: s
                 return Reset(xp, impulse, cm.label)
         st = _select_contacts(parts, after, xp, u, _toe_options(parts, after, xp, u))
         if st is None:
+            st, xp, Lam_j = _jam(parts, after, xp, u)
+            impulse = impulse + _world_impulses(after, Lam_j)
+        if st is None:
             raise _paradox_error(f"after touchdown:{chain}", after, xp, u, parts)
         return Reset(xp, impulse, st.label)
 
@@ -799,9 +820,12 @@ def _transition_reset(parts: _Parts, before: ContactState, chain: str):
         kept = {c: [before.sign(c)] for c in opts if c != chain}
         st = _select_contacts(parts, pinned, xm, u, {**opts, **kept}) \
             or _select_contacts(parts, pinned, xm, u, opts)
+        if st is not None:
+            return Reset(xm.copy(), None, st.label)
+        st, xp, Lam_j = _jam(parts, pinned, xm, u)
         if st is None:
             kind = "stick-slip" if sg == 0 else "slip-stick"
             raise _paradox_error(f"at the {kind} transition of toe {chain}", pinned, xm, u, parts)
-        return Reset(xm.copy(), None, st.label)
+        return Reset(xp, _world_impulses(pinned, Lam_j), st.label)
 
     return reset
