@@ -149,3 +149,33 @@ def test_robustness_command_writes_the_table(synthetic_run, tmp_path):
     assert all(r["runs"] == 1 and r["mass_error"] == 0.1 for r in rows)
     assert rows[2]["ilc_criterion_ratio_median"] < 1.0
     assert "| ±10 % | 0.2 | tvlqr |" in (out / "robustness.md").read_text()
+
+
+def test_sliding_plant_slides_on_the_roof_without_moving_the_phases(synthetic_run):
+    # the synthetic landing's no-slip impulse lies outside the friction cone (mu = 1): with
+    # Coulomb contacts the fore toe lands sliding, then sticks.  The tracker switches to the
+    # landing phase at the touchdown (into the sliding mode), not at the stick event; the
+    # toe sliding on the roof counts as on the roof; compiled and Python trackers agree.
+    from catjump_opt.track.runner import RunSettings
+
+    runs = {}
+    for compiled in (False, True):
+        s = TrackSession.load(synthetic_run, settings=RunSettings(sliding=True,
+                                                                  compiled=compiled))
+        runs[compiled] = s.run("tvlqr", PlantSpec(mass_error=0.1, seed=3))
+    run = runs[True]
+    ev = run.result.events
+    assert ev[0].name == "touchdown:F:block" and ev[0].mode_after.startswith("F:roof~")
+    assert any(e.kind == "stick" and e.mode_after == "F:roof" for e in ev[1:])
+    (name, t_sw), = run.controller.switch_times
+    assert name == "land" and t_sw == pytest.approx(ev[0].t, abs=1e-12)
+    m = run.metrics
+    assert m.landed and m.error is None and m.landing_error_m is not None
+    # the impulse at the touchdown is on the cone: |P_t| = mu P_n (roof: t = +x, n = +y)
+    P = ev[0].impulse[:2]
+    assert P[1] > 0 and abs(P[0]) == pytest.approx(1.0 * P[1], rel=1e-9)
+    a, b = runs[False].result, runs[True].result
+    assert [e.name for e in a.events] == [e.name for e in b.events] and a.mode == b.mode
+    np.testing.assert_allclose([e.t for e in a.events], [e.t for e in b.events], atol=1e-9)
+    np.testing.assert_allclose(a.x, b.x, atol=1e-9)
+    assert runs[False].controller.switch_times[0][0] == "land"
