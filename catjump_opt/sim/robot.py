@@ -341,8 +341,9 @@ class _Parts:
             fn = -(n[0] * lam_v[2 * i] + n[1] * lam_v[2 * i + 1])
             guards.append(Guard(f"liftoff:{chain}:{s}",
                                 ca.Function(f"fn_{chain}_{s}", [x, u], [fn]), -1,
-                                st.with_toe(chain, None).label, None, kind="liftoff",
-                                fire_on_entry=True))
+                                st.with_toe(chain, None).label,
+                                _liftoff_reset(self, st, chain) if self.sliding else None,
+                                kind="liftoff", fire_on_entry=True))
             ft = -(t_[0] * lam_v[2 * i] + t_[1] * lam_v[2 * i + 1])
             margin = env.mu(s) * fn - ca.fabs(ft)
             if self.friction_check:
@@ -353,10 +354,13 @@ class _Parts:
                 continue
             sg = st.sign(chain)
             if sg == 0:
+                # not fire_on_entry: every reset into a sticking mode has chosen a consistent
+                # set, or a wedged contact when none exists (_choose), which must not slip
+                # again at once
                 extra.append(Guard(f"slip:{chain}:{s}",
                                    ca.Function(f"cone_{chain}_{s}", [x, u], [margin]), -1,
                                    None, _transition_reset(self, st, chain), kind="slip",
-                                   fire_on_entry=True, resample=False))
+                                   resample=False))
             else:
                 v_t = t_[0] * dq[o] + t_[1] * dq[o + 1]
                 extra.append(Guard(f"stick:{chain}:{s}",
@@ -794,13 +798,10 @@ def _touchdown_reset(parts: _Parts, before: ContactState, chain: str, surface: s
                 return Reset(xp, impulse, cm.label)
             if _consistent(parts, ContactState(cm), xp, u, released):
                 return Reset(xp, impulse, cm.label)
-        st = _select_contacts(parts, after, xp, u, _toe_options(parts, after, xp, u))
-        if st is None:
-            st, xp, Lam_j = _jam(parts, after, xp, u)
-            impulse = impulse + _world_impulses(after, Lam_j)
+        st, xp, Lam_j = _choose(parts, after, xp, u, {})
         if st is None:
             raise _paradox_error(f"after touchdown:{chain}", after, xp, u, parts)
-        return Reset(xp, impulse, st.label)
+        return Reset(xp, impulse + _world_impulses(after, Lam_j), st.label)
 
     return reset
 
@@ -816,16 +817,62 @@ def _transition_reset(parts: _Parts, before: ContactState, chain: str):
         # the toe is at rest tangentially: stick, slide (opposite to its no-slip force first)
         # or lift off, whichever is consistent with the input applied after the event (it may
         # differ from the one that moved the guard: Guard.resample=False)
-        opts = _toe_options(parts, pinned, xm, u)
-        kept = {c: [before.sign(c)] for c in opts if c != chain}
-        st = _select_contacts(parts, pinned, xm, u, {**opts, **kept}) \
-            or _select_contacts(parts, pinned, xm, u, opts)
-        if st is not None:
-            return Reset(xm.copy(), None, st.label)
-        st, xp, Lam_j = _jam(parts, pinned, xm, u)
+        kept = {c: [before.sign(c)] for c, _ in pinned.contacts if c != chain}
+        st, xp, Lam_j = _choose(parts, pinned, xm, u, kept)
         if st is None:
             kind = "stick-slip" if sg == 0 else "slip-stick"
             raise _paradox_error(f"at the {kind} transition of toe {chain}", pinned, xm, u, parts)
-        return Reset(xp, _world_impulses(pinned, Lam_j), st.label)
+        return Reset(xp, _world_impulses(pinned, Lam_j) if np.any(Lam_j) else None, st.label)
 
     return reset
+
+
+def _liftoff_reset(parts: _Parts, before: ContactState, chain: str):
+    """Reset of the lift-off of toe ``chain`` with sliding contacts: the state is unchanged;
+    the remaining toe keeps its state if that is consistent, otherwise the first consistent
+    one (:func:`_choose`), so that no mode is entered outside the friction cone."""
+    def reset(xm: np.ndarray, u: np.ndarray) -> Reset:
+        st0 = before.with_toe(chain, None)
+        pinned = st0.mode
+        if not pinned.contacts:
+            return Reset(xm.copy(), None, st0.label)
+        kept = {c: [st0.sign(c)] for c, _ in pinned.contacts}
+        st, xp, Lam_j = _choose(parts, pinned, xm, u, kept)
+        if st is None:
+            raise _paradox_error(f"after liftoff:{chain}", pinned, xm, u, parts)
+        return Reset(xp, _world_impulses(pinned, Lam_j) if np.any(Lam_j) else None, st.label)
+
+    return reset
+
+
+def _choose(parts: _Parts, pinned: ContactMode, x: np.ndarray, u: np.ndarray,
+            kept: Mapping[str, list[int | None]]
+            ) -> tuple[ContactState | None, np.ndarray, np.ndarray]:
+    """The contact state after an event of the toes ``pinned``: ``(state, x+, Lambda_v)``.
+
+    In order: the first consistent state with the toes of ``kept`` as they are, the first
+    consistent one, after stopping sliding toes by the no-slip impact (:func:`_jam`), and last
+    the no-slip model's choice (every pulling toe released) if it is consistent apart from the
+    friction cones: a *wedged* contact, held beyond the cone because Coulomb friction admits no
+    motion there (a Painleve configuration; rigid contacts jam).  ``state`` is ``None`` only
+    when even that fails.
+    """
+    none = np.zeros(2 * len(pinned.contacts))
+    opts = _toe_options(parts, pinned, x, u)
+    st = (_select_contacts(parts, pinned, x, u, {**opts, **kept}) if kept else None) \
+        or _select_contacts(parts, pinned, x, u, opts)
+    if st is not None:
+        return st, x, none
+    st, xj, Lam = _jam(parts, pinned, x, u)
+    if st is not None:
+        return st, xj, Lam
+    if xj is x:  # no toe was sliding: no impulse
+        xj, Lam = x, none
+    cm, released = _no_slip_release(parts, pinned, xj, u)
+    wedged = ContactState(cm)
+    lam_v = np.asarray(parts.fast("fd", wedged)(xj[:NQ], xj[NQ:], u)[2]).ravel()
+    pushing = all(np.dot(surface_normal(sf), -lam_v[2 * i: 2 * i + 2]) >= 0.0
+                  for i, (_, sf) in enumerate(cm.contacts))
+    if pushing and not _sinks(parts, cm, xj, u, released):
+        return wedged, xj, Lam
+    return None, x, none
