@@ -255,7 +255,8 @@ class Simulator:
                 i -= 1
 
         def control(t: float, xv: np.ndarray, m: str) -> np.ndarray:
-            uc = np.asarray(controller(t, xv, m), dtype=float).reshape(-1)
+            shown = self.runtime(m).mode.control_label or m  # Mode.control_label
+            uc = np.asarray(controller(t, xv, shown), dtype=float).reshape(-1)
             if uc.size != nu or not math.isfinite(float(uc.sum())):
                 raise SimulationError(
                     f"controller returned {uc!r} (need {nu} finite values) at t={t:.9g} s "
@@ -266,6 +267,7 @@ class Simulator:
         record(t, x, mode)
         u_ctrl = control(t, x, mode)
         fresh = True  # u_ctrl was just evaluated at t
+        held = False  # u_ctrl was kept across an event (Guard.resample): one single step first
         law_called = True  # the controller was called in the current mode segment
         k_tick = 1
         g_prev: np.ndarray | None = None  # guards at the end of the previous accepted step
@@ -283,7 +285,7 @@ class Simulator:
             law = None
             entry = False  # a batch from the first period of a mode segment
             if (use_batch and armed is None and g_prev is None and pending is None
-                    and schedule.kind == "continuous" and t != no_batch_at
+                    and schedule.kind == "continuous" and t != no_batch_at and not held
                     and isinstance(controller, SwitchedController)
                     and not rt.python_guards and not rt.python_project):
                 # the Python call that picks the law of the segment, then a batch that starts
@@ -436,7 +438,7 @@ class Simulator:
                     law_called = True
                     k_tick = int(math.floor((t - t0) / schedule.period + 1e-9)) + 1
             if recomputed:
-                fresh = False
+                fresh = held = False
                 t_next = min(tf, t + max_step)
                 if schedule.kind == "zoh":
                     t_next = min(t_next, t0 + k_tick * schedule.period)
@@ -514,10 +516,17 @@ class Simulator:
                     raise SimulationError(
                         f"more than {opts.max_events} events (Zeno behaviour?) at t={te:.9g} s "
                         f"in mode {new_mode!r}")
+                keep_u = not guard.resample and (rt_new.mode.control_label or new_mode) == (
+                    rt.mode.control_label or rt.mode.name)  # Guard.resample
                 rt, x, t = rt_new, xp, te
                 record(t, x, new_mode)
-                # a SwitchedController picks its law for the new mode in a Python call
-                law_called = not isinstance(controller, SwitchedController)
+                if keep_u:
+                    # the controller sees the same label: u_ctrl stays for one single step
+                    # (a batch would re-evaluate the law at t)
+                    fresh = held = True
+                else:
+                    # a SwitchedController picks its law for the new mode in a Python call
+                    law_called = not isinstance(controller, SwitchedController)
                 g_prev = None
                 armed = None  # set from the first step's start values
                 continue
