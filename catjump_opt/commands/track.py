@@ -60,9 +60,13 @@ def register(sub) -> None:
                    help="integration step = controller period [s] (default: 1 ms for rosw and "
                         "cvodes, 0.5 ms for rk4)")
     p.add_argument("--substeps", type=int, default=None, metavar="N",
-                   help="integrator sub-steps per step (the controller is held over the step); "
-                        "default 2 for rosw (1: ~1.5x faster, ~1 mm landing error from "
-                        "lift-off against CVODES), 1 otherwise")
+                   help="fixed integrator sub-steps per step (the controller is held over the "
+                        "step); default for rosw: adaptive (one sub-step per 1 ms, refined where "
+                        "the embedded position-error estimate exceeds 1e-4), 1 otherwise")
+    p.add_argument("--sliding", action="store_true",
+                   help="Coulomb sliding contacts in the plant (a toe whose no-slip force or "
+                        "impulse leaves the friction cone slides); default: the paper's "
+                        "no-slip contacts")
     p.add_argument("--no-plots", action="store_true")
     p.set_defaults(func=run)
 
@@ -135,7 +139,7 @@ def run(args) -> int:
         raise ConfigError("--substeps", f"must be >= 1, got {args.substeps}")
     settings = RunSettings(jit=bool(jit), compiled=not args.python_controller,
                            integrator=args.integrator, max_step=args.max_step,
-                           substeps=args.substeps)
+                           substeps=args.substeps, sliding=args.sliding)
     session = TrackSession.load(args.run_dir, weights, settings, start_phase=args.start_phase)
     if args.robustness:
         return _robustness(args, session, out, t0)
@@ -143,6 +147,7 @@ def run(args) -> int:
                     "start_phase": args.start_phase, "compiled": settings.compiled,
                     "jit": settings.jit, "integrator": settings.integrator,
                     "step_s": settings.step, "substeps": settings.n_substeps,
+                    "integrator_tol": settings.tol, "sliding": settings.sliding,
                     "plant": plant.__dict__, "weights": weights.__dict__}
     if args.controller == "ilc":
         hist, last = session.ilc(plant, ILCOptions(gain=args.ilc_gain, trials=args.trials))

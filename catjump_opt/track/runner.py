@@ -50,8 +50,13 @@ CONTROLLERS = ("open-loop", "feedforward", "tvlqr", "ilc")
 
 #: Default integration step [s] per integrator.
 DEFAULT_STEP = {"rosw": 1e-3, "rk4": 5e-4, "cvodes": 1e-3}
-#: Default integrator sub-steps per step.
-DEFAULT_SUBSTEPS = {"rosw": 2}
+#: Default integrator sub-steps per step (fixed sub-stepping).
+DEFAULT_SUBSTEPS: dict[str, int] = {}
+#: Default adaptive sub-stepping (``IntegratorOptions.tol``, positions only) per integrator,
+#: used when ``RunSettings.substeps`` is None: one sub-step per 1 ms period, refined where the
+#: embedded ROS34PW2 estimate of the position error exceeds 1e-4 (docs/tracking.md, update
+#: simspeed2: 1.2-1.3x faster than two fixed sub-steps and 10-60x closer to CVODES).
+DEFAULT_TOL = {"rosw": 1e-4}
 #: CVODES tolerances of ``RunSettings(integrator="cvodes")`` (the reference integration).
 CVODES_TOL = 1e-11
 
@@ -77,9 +82,10 @@ class RunSettings:
         (:func:`~catjump_opt.sim.robot.build_robot_hybrid`; 0 skips the position step: ~7 %
         faster but lets the position drift reach ~4e-6 over a jump, so 1 is kept).
     substeps : int or None
-        Integrator sub-steps per step (``IntegratorOptions.n_substeps``; the controller is
-        still evaluated once per step); ``None``: ``DEFAULT_SUBSTEPS`` (2 for ``"rosw"``: two
-        0.5 ms sub-steps per 1 ms control period, 1 otherwise).
+        Fixed integrator sub-steps per step (``IntegratorOptions.n_substeps``; the controller
+        is still evaluated once per step); ``None``: for ``"rosw"`` adaptive sub-stepping
+        (``DEFAULT_TOL``: one sub-step per period, refined where the embedded estimate of the
+        position error exceeds 1e-4), 1 otherwise.
     integrator : {"rosw", "rk4", "cvodes"}
         ``"rosw"`` (default): the Rosenbrock-W method of :mod:`catjump_opt.sim.integrators`,
         linearly implicit in the joint friction; ``"rk4"``: classical RK4 (the previous
@@ -159,6 +165,11 @@ class RunSettings:
             DEFAULT_SUBSTEPS.get(self.integrator, 1)
 
     @property
+    def tol(self) -> float | None:
+        """Adaptive sub-stepping tolerance [m, rad] (None: fixed ``n_substeps``)."""
+        return DEFAULT_TOL.get(self.integrator) if self.substeps is None else None
+
+    @property
     def step(self) -> float:
         """The integration step [s] (``max_step`` or the integrator's default)."""
         return self.max_step if self.max_step is not None else DEFAULT_STEP[self.integrator]
@@ -166,8 +177,10 @@ class RunSettings:
     def integrator_options(self) -> IntegratorOptions:
         if self.integrator == "cvodes":
             return IntegratorOptions(method="cvodes", abstol=CVODES_TOL, reltol=CVODES_TOL)
+        tol = self.tol
         return IntegratorOptions(method=self.integrator, jit=self.jit, n_substeps=self.n_substeps,
-                                 jit_flags=tuple(self.jit_flags))
+                                 jit_flags=tuple(self.jit_flags), tol=tol,
+                                 error_weights=(1.0,) * 12 + (0.0,) * 12 if tol else None)
 
 
 @dataclass(frozen=True)

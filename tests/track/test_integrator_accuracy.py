@@ -1,16 +1,13 @@
-"""The integration of the tracking runs (Rosenbrock-W, 1 ms control period: the default two
-0.5 ms sub-steps, and adaptive sub-stepping with one sub-step) against an independent one:
+"""The integration of the tracking runs (Rosenbrock-W, 1 ms control period: two fixed 0.5 ms
+sub-steps, and the default adaptive sub-stepping with one sub-step) against an independent one:
 CVODES (BDF, tolerances 1e-11) on the same controlled run, same control sampling, perturbed
 plant."""
-
-import dataclasses
 
 import numpy as np
 import pytest
 
-from catjump_opt.sim import Simulator
 from catjump_opt.track.plant import PlantSpec
-from catjump_opt.track.runner import RunSettings, make_simulator
+from catjump_opt.track.runner import RunSettings
 from catjump_opt.track.session import TrackSession
 
 pytestmark = pytest.mark.slow  # one CVODES run: ~20-40 s
@@ -30,8 +27,8 @@ def _roof(run):
     return e.t, e.x_minus[:2]
 
 
-def test_default_integration_agrees_with_cvodes_under_tvlqr(synthetic_run, cvodes_run):
-    s = TrackSession.load(synthetic_run, settings=RunSettings(integrator="rosw",
+def test_two_fixed_sub_steps_agree_with_cvodes_under_tvlqr(synthetic_run, cvodes_run):
+    s = TrackSession.load(synthetic_run, settings=RunSettings(integrator="rosw", substeps=2,
                                                               warm_run=False))
     ref, new = cvodes_run, s.run("tvlqr", PLANT)
     assert ref.metrics.landed and new.metrics.landed
@@ -42,19 +39,18 @@ def test_default_integration_agrees_with_cvodes_under_tvlqr(synthetic_run, cvode
     assert np.abs(new.result.x[-1, :12] - ref.result.x[-1, :12]).max() < 2e-5  # 3e-6 rad
 
 
-def test_adaptive_sub_steps_agree_with_cvodes_under_tvlqr(synthetic_run, cvodes_run):
-    """One ROS34PW2 sub-step per 1 ms period, sub-divided where the embedded estimate of the
-    position error exceeds 1e-4 (``IntegratorOptions.tol``): the touchdown as close to CVODES
-    as with the default's two fixed sub-steps (from the whole jump's lift-off ~50x closer:
-    docs/tracking.md); the pose after the landing stance, where every step is a single
-    sub-step with its larger per-step error, 2.8e-5 rad off (the default 3e-6 rad).  Measured:
-    touchdown 0.08 us and 0.1 um from CVODES (default 0.3 us, 0.1 um)."""
-    settings = RunSettings(integrator="rosw", substeps=1, warm_run=False)
-    opts = dataclasses.replace(settings.integrator_options(), tol=1e-4,
-                               error_weights=(1.0,) * 12 + (0.0,) * 12)
+def test_default_adaptive_sub_steps_agree_with_cvodes_under_tvlqr(synthetic_run, cvodes_run):
+    """The default (``RunSettings()``): one ROS34PW2 sub-step per 1 ms period, sub-divided
+    where the embedded estimate of the position error exceeds 1e-4 (``DEFAULT_TOL``): the
+    touchdown as close to CVODES as with two fixed sub-steps (from the whole jump's lift-off
+    ~50x closer: docs/tracking.md); the pose after the landing stance, where every step is a
+    single sub-step with its larger per-step error, 2.8e-5 rad off (two sub-steps: 3e-6 rad).
+    Measured: touchdown 0.08 us and 0.1 um from CVODES (two sub-steps: 0.3 us, 0.1 um)."""
+    settings = RunSettings(warm_run=False)
+    opts = settings.integrator_options()
+    assert (settings.integrator, opts.n_substeps, opts.tol) == ("rosw", 1, 1e-4)
     s = TrackSession.load(synthetic_run, settings=settings)
-    hy, _ = make_simulator(s.reference, PLANT, settings)
-    new = s.run("tvlqr", PLANT, simulator=(hy, Simulator(hy.system, opts)))
+    new = s.run("tvlqr", PLANT)
     ref = cvodes_run
     assert ref.metrics.landed and new.metrics.landed
     assert [e.name for e in new.result.events] == [e.name for e in ref.result.events]
