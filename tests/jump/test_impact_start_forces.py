@@ -86,8 +86,8 @@ def test_the_option_needs_torque_states_and_a_bool():
         parse_config(_raw(impact_start_forces="yes"))
 
 
-def test_off_by_default_the_link_has_only_the_impulse():
-    jp = build_jump_problem(parse_config(_raw()))
+def test_without_the_option_the_link_has_only_the_impulse():
+    jp = build_jump_problem(parse_config(_raw(impact_start_forces=False)))
     link = next(lk for lk in jp.spec.links if lk.name == "impact_kick")
     assert link.w_names == ("Lambda_x", "Lambda_y") and len(link.lb) == 21
 
