@@ -5,6 +5,7 @@ batched and single-step paths giving the same trajectory."""
 import casadi as ca
 import numpy as np
 import pytest
+from sim_helpers import oscillator
 
 from catjump_opt.errors import ConfigError
 from catjump_opt.sim import (
@@ -19,19 +20,6 @@ from catjump_opt.sim import (
 )
 from catjump_opt.sim.hybrid import _step_times
 from catjump_opt.sim.integrators import ROS34PW2_B, ROS34PW2_BHAT, Stepper
-
-
-def _oscillator(c: float, w: float):
-    """``y'' = -w^2 y - c y' + u`` as ``x = [y, v]``; stiff part ``T = [[0, 0], [0, -c]]``."""
-    x = ca.SX.sym("x", 2)
-    u = ca.SX.sym("u", 1)
-    dyn = ca.Function("osc", [x, u], [ca.vertcat(x[1], -w**2 * x[0] - c * x[1] + u[0])])
-    x0, r, s = ca.SX.sym("x0", 2), ca.SX.sym("r", 2), ca.SX.sym("s", 2)
-    hg = ca.SX.sym("hg")
-    T = ca.SX(2, 2)
-    T[1, 1] = -c
-    stiff = ca.Function("solve", [x0, hg, r, s], [ca.solve(ca.SX.eye(2) - hg * T, r + T @ s)])
-    return dyn, stiff
 
 
 def _exact(c: float, w: float, x0: np.ndarray, t: float) -> np.ndarray:
@@ -50,7 +38,7 @@ def test_embedded_weights_are_consistent_and_second_order():
     the true (fourth-order local) error of ``x1`` at small steps."""
     assert abs(sum(ROS34PW2_B) - 1.0) < 1e-14 and abs(sum(ROS34PW2_BHAT) - 1.0) < 1e-14
     c, w = 2.0, 10.0
-    dyn, stiff = _oscillator(c, w)
+    dyn, stiff = oscillator(c, w)
     st = _rosw(dyn, stiff, tol=1.0)  # tol large: never sub-divides; the estimate is output 3
     x0 = np.array([1.0, 0.0])
     est, err = [], []
@@ -69,7 +57,7 @@ def test_adaptive_steps_resolve_a_stiff_transient_to_the_tolerance():
     step is a transient that one fixed sub-step (or two) gets wrong by far more than the
     tolerance; the adaptive steps follow the closed form to a few tolerances over 50 steps."""
     c, w, h, n = 3000.0, 10.0, 1e-3, 50
-    dyn, stiff = _oscillator(c, w)
+    dyn, stiff = oscillator(c, w)
     x0 = np.array([0.0, 1.0])
     ref = [_exact(c, w, x0, (k + 1) * h) for k in range(n)]
     errs = {}
@@ -113,7 +101,7 @@ def test_adaptive_pendulum_conserves_energy_to_the_tolerance_class():
 
 
 def _stiff_system(c: float = 3000.0, w: float = 10.0) -> HybridSystem:
-    dyn, stiff = _oscillator(c, w)
+    dyn, stiff = oscillator(c, w)
     xs, us = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
     cross = Guard("cross", ca.Function("g", [xs, us], [xs[0] + 0.025]), -1, "after")
     return HybridSystem((Mode("osc", dyn, (cross,), stiff=stiff),
@@ -161,13 +149,13 @@ def test_adaptive_options_are_validated():
         IntegratorOptions(method="rosw", tol=1e-6, max_substeps=0)
     with pytest.raises(ConfigError, match="integrator.error_weights"):
         IntegratorOptions(method="rosw", tol=1e-6, error_weights=(1.0, float("nan")))
-    dyn, stiff = _oscillator(2.0, 10.0)
+    dyn, stiff = oscillator(2.0, 10.0)
     with pytest.raises(ConfigError, match="integrator.error_weights"):
         _rosw(dyn, stiff, tol=1e-6, error_weights=(1.0, 1.0, 1.0))
 
 
 def test_too_many_sub_steps_is_an_error():
-    dyn, stiff = _oscillator(3000.0, 10.0)
+    dyn, stiff = oscillator(3000.0, 10.0)
     st = _rosw(dyn, stiff, tol=1e-14, max_substeps=3)
     with pytest.raises(RuntimeError, match="sub-steps"):
         st.step(np.array([0.0, 1.0]), np.zeros(1), 1e-3)

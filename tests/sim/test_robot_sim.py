@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
+from sim_helpers import redundant_state
 
 from catjump_opt.errors import ConfigError, SimulationError
 from catjump_opt.model.contact import ContactMode
@@ -37,11 +38,6 @@ def view():
     return build_view("minimal", UNDAMPED)
 
 
-def _state(view, qm, dqm):
-    q, dq = view.state_to_redundant(qm, dqm)
-    return np.concatenate([np.array(q).ravel(), np.array(dq).ravel()])
-
-
 def _energy(hy, x):
     return hy.energy(x)
 
@@ -58,7 +54,7 @@ def test_sixteen_modes_and_bad_labels(hy):
 def test_passive_flight_conserves_energy_and_angular_momentum(hy, view):
     qm = np.array([0.5, 1.3, 2.8, 0.6, -1.0, 0.4, 0.8, -1.2, 0.5])
     dqm = np.array([0.8, 2.0, 3.0, 4.0, -3.0, 2.0, -5.0, 3.0, 1.0])
-    x0 = _state(view, qm, dqm)
+    x0 = redundant_state(view, qm, dqm)
     res = Simulator(hy.system, TIGHT).run(x0, "flight", (0.0, 0.5),
                                           schedule=ControlSchedule.continuous(0.01))
     assert res.events == () and set(res.mode) == {"flight"}
@@ -73,7 +69,7 @@ def test_passive_flight_conserves_energy_and_angular_momentum(hy, view):
 @pytest.mark.parametrize("method", ["cvodes", "rk4"])
 def test_rigid_posture_touches_down_at_ballistic_time(hy, view, method):
     # zero joint rates in uniform gravity: the posture stays rigid and falls like a point
-    x0 = _state(view, CROUCH, np.zeros(9))
+    x0 = redundant_state(view, CROUCH, np.zeros(9))
     lowest = min(x0[1], x0[7])
     shift = 0.12 - lowest
     x0[[1, 7]] += shift
@@ -106,7 +102,7 @@ def _flight_rhs(model):
 
 def test_spinning_drop_touchdown_matches_brentq_on_dense_reintegration(hy, view):
     dqm = np.array([0.3, -0.2, 2.0, 1.5, -2.0, 1.0, -1.0, 2.0, -1.5])
-    x0 = _state(view, CROUCH, dqm)
+    x0 = redundant_state(view, CROUCH, dqm)
     x0[[1, 7]] += 0.15 - min(x0[1], x0[7])
     res = Simulator(hy.system, IntegratorOptions(method="rk4")).run(
         x0, "flight", (0.0, 0.2), schedule=ControlSchedule.continuous(0.001))
@@ -127,7 +123,7 @@ def test_spinning_drop_touchdown_matches_brentq_on_dense_reintegration(hy, view)
 
 def test_impacts_lose_exactly_the_carnot_energy(hy, view):
     dqm = np.array([0.3, -0.2, 2.0, 1.5, -2.0, 1.0, -1.0, 2.0, -1.5])
-    x0 = _state(view, CROUCH, dqm)
+    x0 = redundant_state(view, CROUCH, dqm)
     x0[[1, 7]] += 0.15 - min(x0[1], x0[7])
     # CVODES: joint rates reach ~150 rad/s in the collapse, too fast for RK4 at 1 ms to close
     # the energy balance to 1e-8 (it leaves 4e-5 J)
@@ -165,9 +161,9 @@ def _static_torques(model, q, mode):
 def _standing(hy, view):
     qm = CROUCH.copy()
     qm[2] = np.pi
-    x = _state(view, qm, np.zeros(9))
+    x = redundant_state(view, qm, np.zeros(9))
     qm[1] -= x[7]
-    x = _state(view, qm, np.zeros(9))
+    x = redundant_state(view, qm, np.zeros(9))
     x[1] = 0.0  # (round-off)
     mode = "F:floor+R:floor"
     return hy.consistent_state(x, mode), mode
@@ -223,7 +219,7 @@ def test_mass_mismatch_plant_is_simulated(view):
     s = 1.3
     nominal = build_robot_hybrid(UNDAMPED)
     heavy = build_robot_hybrid(UNDAMPED.scaled(mass_scale=s))
-    x0 = _state(view, CROUCH, np.zeros(9))
+    x0 = redundant_state(view, CROUCH, np.zeros(9))
     x0[[1, 7]] += 0.05 - min(x0[1], x0[7])
     ref = x0[[3, 4, 5, 9, 10, 11]] + 0.3
 
@@ -245,7 +241,7 @@ def test_mass_mismatch_plant_is_simulated(view):
 
 
 def test_robot_nan_torque_raises_with_mode(hy, view):
-    x0 = _state(view, CROUCH, np.zeros(9))
+    x0 = redundant_state(view, CROUCH, np.zeros(9))
     x0[[1, 7]] += 0.2
     with pytest.raises(SimulationError, match="'flight'"):
         Simulator(hy.system, IntegratorOptions(method="rk4")).run(
@@ -327,7 +323,7 @@ def test_disturbance_torques_are_seeded_bounded_and_applied(hy, view):
 def test_touchdown_on_wall_and_roof_at_ballistic_time(hy, view, surface):
     # a rigid posture translating without rotation: every point moves ballistically
     env = hy.env
-    x0 = _state(view, CROUCH, np.zeros(9))
+    x0 = redundant_state(view, CROUCH, np.zeros(9))
     toes_x, toes_y = x0[[0, 6]], x0[[1, 7]]
     g = UNDAMPED.g
     if surface == "wall":
@@ -386,7 +382,7 @@ def test_projection_keeps_drift_at_round_off_where_raw_rk4_drifts():
 def test_symmetric_landing_pins_both_toes_in_one_impact(hy, view):
     # a mirror-symmetric posture falling flat: both toes reach the floor at the same instant
     qm = np.array([0.3, 0.0, np.pi, -1.2, 1.6, -1.0, 1.2, -1.6, 1.0])
-    x0 = _state(view, qm, np.zeros(9))
+    x0 = redundant_state(view, qm, np.zeros(9))
     assert abs(x0[1] - x0[7]) < 1e-12
     x0[[1, 7]] += 0.05 - x0[1]
     t_exp = math.sqrt(2 * 0.05 / UNDAMPED.g)

@@ -4,6 +4,7 @@ the robot's friction solve, against closed forms and an independent numpy comput
 import casadi as ca
 import numpy as np
 import pytest
+from sim_helpers import oscillator
 
 from catjump_opt.model.robot import build_robot_model
 from catjump_opt.params import Environment, RobotParams
@@ -11,19 +12,6 @@ from catjump_opt.sim import IntegratorOptions
 from catjump_opt.sim.fast_dynamics import friction_solve_sx
 from catjump_opt.sim.integrators import Stepper
 from catjump_opt.sim.robot import all_contact_modes
-
-
-def _oscillator(c: float, w: float = 10.0):
-    """``y'' = -w^2 y - c y'`` as ``x = [y, v]``; its stiff part ``T = [[0, 0], [0, -c]]``."""
-    x = ca.SX.sym("x", 2)
-    u = ca.SX.sym("u", 1)
-    dyn = ca.Function("osc", [x, u], [ca.vertcat(x[1], -w**2 * x[0] - c * x[1])])
-    x0, r, s = ca.SX.sym("x0", 2), ca.SX.sym("r", 2), ca.SX.sym("s", 2)
-    hg = ca.SX.sym("hg")
-    T = ca.SX(2, 2)
-    T[1, 1] = -c
-    stiff = ca.Function("solve", [x0, hg, r, s], [ca.solve(ca.SX.eye(2) - hg * T, r + T @ s)])
-    return dyn, stiff
 
 
 def _exact(c: float, w: float, t: float) -> np.ndarray:
@@ -46,7 +34,7 @@ def _integrate(stepper: Stepper, h: float, t_end: float) -> np.ndarray:
 def test_rosw_is_third_order_with_any_jacobian_approximation(with_t):
     """A W-method: order 3 whether ``T`` is the damping (here exact) or zero."""
     c, w = 2.0, 10.0
-    dyn, stiff = _oscillator(c, w)
+    dyn, stiff = oscillator(c, w)
     st = Stepper(dyn, None, IntegratorOptions(method="rosw"), "osc",
                  stiff_fn=stiff if with_t else None)
     ref = _exact(c, w, 1.0)
@@ -58,7 +46,7 @@ def test_rosw_is_third_order_with_any_jacobian_approximation(with_t):
 def test_rosw_is_stable_on_stiff_friction_where_rk4_diverges():
     """Damping with a 1/3 ms time constant (the robot's distal joints) at 1 ms steps."""
     c, w = 3000.0, 10.0
-    dyn, stiff = _oscillator(c, w)
+    dyn, stiff = oscillator(c, w)
     rosw = Stepper(dyn, None, IntegratorOptions(method="rosw"), "osc", stiff_fn=stiff)
     rk4 = Stepper(dyn, None, IntegratorOptions(method="rk4"), "osc")
     ref = _exact(c, w, 0.5)

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+from sim_helpers import redundant_state
 
 from catjump_opt.errors import ConfigError, SimulationError
 from catjump_opt.model.contact import surface_normal, surface_tangent
@@ -42,17 +43,12 @@ def view():
     return build_view("minimal", UNDAMPED)
 
 
-def _state(view, qm, dqm):
-    q, dq = view.state_to_redundant(qm, dqm)
-    return np.concatenate([np.array(q).ravel(), np.array(dq).ravel()])
-
-
 def _standing(hy, view):
     qm = CROUCH.copy()
     qm[2] = np.pi
-    x = _state(view, qm, np.zeros(9))
+    x = redundant_state(view, qm, np.zeros(9))
     qm[1] -= x[7]
-    x = _state(view, qm, np.zeros(9))
+    x = redundant_state(view, qm, np.zeros(9))
     x[1] = 0.0
     return hy.consistent_state(x, "F:floor+R:floor"), "F:floor+R:floor"
 
@@ -67,11 +63,11 @@ def _hind_toe_sliding(hy, view, vx):
     """Hind toe on the floor moving at ``vx`` [m/s], fore toe 0.15 m up (rigid translation)."""
     qm = CROUCH.copy()
     qm[2] = np.pi - 0.2
-    qm[1] -= _state(view, qm, np.zeros(9))[7]
+    qm[1] -= redundant_state(view, qm, np.zeros(9))[7]
     dqm = np.zeros(9)
     dqm[0] = vx
     label = "R:floor~left" if vx < 0 else "R:floor~right"
-    return hy.consistent_state(_state(view, qm, dqm), label), label
+    return hy.consistent_state(redundant_state(view, qm, dqm), label), label
 
 
 def _toe(x, chain, surface, part="v"):
@@ -291,10 +287,10 @@ def test_sliding_impact_when_the_no_slip_impulse_leaves_the_cone(hy, view):
     # the tilted posture lands on its hind toe with a large horizontal velocity
     qm = CROUCH.copy()
     qm[2] = np.pi - 0.2
-    qm[1] += 0.02 - _state(view, qm, np.zeros(9))[7]
+    qm[1] += 0.02 - redundant_state(view, qm, np.zeros(9))[7]
     dqm = np.zeros(9)
     dqm[0], dqm[1] = 3.0, -0.5
-    x0 = _state(view, qm, dqm)
+    x0 = redundant_state(view, qm, dqm)
     res = Simulator(hy.system, RK4).run(x0, "flight", (0.0, 0.08),
                                         schedule=ControlSchedule.zoh(2000))
     ev = res.events[0]
@@ -319,7 +315,7 @@ def test_the_symmetric_collapse_slides_instead_of_a_contact_paradox(view):
     # the no-slip model stops this run at t = 0.12 s with "no consistent contact set"
     # (tests/sim/test_robot_sim.py); with Coulomb contacts the toes slide apart
     qm = np.array([0.3, 0.0, np.pi, -1.2, 1.6, -1.0, 1.2, -1.6, 1.0])
-    x0 = _state(view, qm, np.zeros(9))
+    x0 = redundant_state(view, qm, np.zeros(9))
     x0[[1, 7]] += 0.05 - x0[1]
     sched = ControlSchedule.zoh(1000)
     with pytest.raises(SimulationError, match="no consistent contact set"):
