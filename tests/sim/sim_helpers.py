@@ -27,3 +27,20 @@ def redundant_state(view, qm, dqm) -> np.ndarray:
     """``x = [q; dq]`` (24,) of a minimal-coordinate state ``(qm, dqm)`` of ``view``."""
     q, dq = view.state_to_redundant(qm, dqm)
     return np.concatenate([np.array(q).ravel(), np.array(dq).ravel()])
+
+
+#: A symmetric crouch in minimal coordinates ``[x, y, th_b, th_F2..F4, th_R2..R4]`` [m, rad].
+CROUCH = np.array([0.3, 0.0, np.pi + 0.05, -1.2, 1.6, -1.0, 1.2, -1.6, 1.0])
+
+
+def standing(hy, view):
+    """``(x, mode)``: :data:`CROUCH` levelled (body angle pi) with both toes on the floor, at
+    rest, projected onto the double-stance constraints of ``hy``."""
+    qm = CROUCH.copy()
+    qm[2] = np.pi
+    x = redundant_state(view, qm, np.zeros(9))
+    qm[1] -= x[7]
+    x = redundant_state(view, qm, np.zeros(9))
+    x[1] = 0.0  # (round-off)
+    mode = "F:floor+R:floor"
+    return hy.consistent_state(x, mode), mode

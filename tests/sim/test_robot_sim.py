@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
-from sim_helpers import redundant_state
+from sim_helpers import CROUCH, redundant_state, standing
 
 from catjump_opt.errors import ConfigError, SimulationError
 from catjump_opt.model.contact import ContactMode
@@ -25,7 +25,6 @@ from catjump_opt.sim.robot import all_contact_modes, build_robot_hybrid
 
 UNDAMPED = RobotParams(fore=ChainParams(V=(0, 0, 0, 0)), rear=ChainParams(V=(0, 0, 0, 0)))
 TIGHT = IntegratorOptions(method="cvodes", abstol=1e-12, reltol=1e-12)
-CROUCH = np.array([0.3, 0.0, np.pi + 0.05, -1.2, 1.6, -1.0, 1.2, -1.6, 1.0])
 
 
 @pytest.fixture(scope="module")
@@ -158,19 +157,8 @@ def _static_torques(model, q, mode):
     return np.linalg.lstsq(A, np.array(model.G(q)).ravel(), rcond=None)[0][:6]
 
 
-def _standing(hy, view):
-    qm = CROUCH.copy()
-    qm[2] = np.pi
-    x = redundant_state(view, qm, np.zeros(9))
-    qm[1] -= x[7]
-    x = redundant_state(view, qm, np.zeros(9))
-    x[1] = 0.0  # (round-off)
-    mode = "F:floor+R:floor"
-    return hy.consistent_state(x, mode), mode
-
-
 def test_standing_at_rest_stays_at_rest_without_drift(hy, view):
-    x0, mode = _standing(hy, view)
+    x0, mode = standing(hy, view)
     tau = _static_torques(hy.model, x0[:12], hy.contact_mode(mode))
     ddq = np.array(hy.model.forward_dynamics(hy.contact_mode(mode))(x0[:12], x0[12:], tau)[0])
     assert np.abs(ddq).max() < 1e-9  # the statics solve is an equilibrium of the simulator
@@ -191,7 +179,7 @@ def test_standing_at_rest_stays_at_rest_without_drift(hy, view):
 
 
 def test_liftoff_fires_when_the_normal_force_reaches_zero(hy, view):
-    x0, mode = _standing(hy, view)
+    x0, mode = standing(hy, view)
     tau = _static_torques(hy.model, x0[:12], hy.contact_mode(mode))
     tau = tau + np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0])  # unbalanced: it tips, a toe unloads
     assert min(hy.normal_forces(x0, tau, mode).values()) > 0  # both toes push at the start
@@ -256,7 +244,7 @@ def test_friction_check_stops_where_the_cone_margin_vanishes(view):
     env = Environment(mu_floor=0.3)
     model = build_robot_model(UNDAMPED, env)
     hy_f = build_robot_hybrid(model=model, friction_check=True)
-    x0, mode = _standing(hy_f, view)
+    x0, mode = standing(hy_f, view)
     tau0 = _static_torques(hy_f.model, x0[:12], hy_f.contact_mode(mode))
     f0 = hy_f.contact_forces(x0, tau0, mode)
     assert all(abs(ft) < 0.3 * fn for fn, ft in f0.values())  # starts inside the cone
@@ -277,7 +265,7 @@ def test_friction_check_stops_where_the_cone_margin_vanishes(view):
 
 
 def test_a_pulling_contact_at_the_start_is_released_at_once(hy, view):
-    x0, mode = _standing(hy, view)
+    x0, mode = standing(hy, view)
     tau = _static_torques(hy.model, x0[:12], hy.contact_mode(mode))
     tau = tau + np.array([3.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # large unbalanced torque
     f = hy.normal_forces(x0, tau, mode)
@@ -292,7 +280,7 @@ def test_a_pulling_contact_at_the_start_is_released_at_once(hy, view):
 def test_disturbance_torques_are_seeded_bounded_and_applied(hy, view):
     from catjump_opt.sim import PiecewiseConstantDisturbance, SmoothDisturbance
 
-    x0, mode = _standing(hy, view)
+    x0, mode = standing(hy, view)
     tau = _static_torques(hy.model, x0[:12], hy.contact_mode(mode))
     idx = [3, 4, 5, 9, 10, 11]
 

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 import pytest
-from sim_helpers import redundant_state
+from sim_helpers import CROUCH, redundant_state, standing
 
 from catjump_opt.errors import ConfigError, SimulationError
 from catjump_opt.model.contact import surface_normal, surface_tangent
@@ -29,7 +29,6 @@ from catjump_opt.sim.robot import (
 )
 
 UNDAMPED = RobotParams(fore=ChainParams(V=(0, 0, 0, 0)), rear=ChainParams(V=(0, 0, 0, 0)))
-CROUCH = np.array([0.3, 0.0, np.pi + 0.05, -1.2, 1.6, -1.0, 1.2, -1.6, 1.0])
 RK4 = IntegratorOptions(method="rk4")
 
 
@@ -41,16 +40,6 @@ def hy():
 @pytest.fixture(scope="module")
 def view():
     return build_view("minimal", UNDAMPED)
-
-
-def _standing(hy, view):
-    qm = CROUCH.copy()
-    qm[2] = np.pi
-    x = redundant_state(view, qm, np.zeros(9))
-    qm[1] -= x[7]
-    x = redundant_state(view, qm, np.zeros(9))
-    x[1] = 0.0
-    return hy.consistent_state(x, "F:floor+R:floor"), "F:floor+R:floor"
 
 
 def _static_torques(model, q, cm):
@@ -248,7 +237,7 @@ def test_stick_to_slide_where_the_cone_margin_vanishes(view):
     model = build_robot_model(UNDAMPED, env)
     hs = build_robot_hybrid(model=model, sliding=True)
     hn = build_robot_hybrid(model=model, friction_check=True)
-    x0, mode = _standing(hs, view)
+    x0, mode = standing(hs, view)
     tau0 = _static_torques(model, x0[:12], hs.contact_mode(mode))
 
     def ramp(t, x, m):
@@ -338,7 +327,7 @@ def test_without_sliding_the_trajectory_is_bit_identical(view):
     # sliding model reproduces the no-slip model exactly
     hn = build_robot_hybrid(UNDAMPED)
     hs = build_robot_hybrid(UNDAMPED, sliding=True)
-    x0, mode = _standing(hn, view)
+    x0, mode = standing(hn, view)
     tau = _static_torques(hn.model, x0[:12], hn.contact_mode(mode))
     idx = [3, 4, 5, 9, 10, 11]
 
