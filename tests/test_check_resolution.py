@@ -42,9 +42,9 @@ def test_simulated_motion_is_resolved(tmp_path):
     run, n = _flight_run(tmp_path)
     res = check_run(run).items["resolution"]
     assert res.rows == n - 1
-    # the simulator's own integration error: Rosenbrock-W, 1 ms steps of two 0.5 ms sub-steps
-    # (the tracking default; 9e-5 rad measured in the first 5 ms, the stiff friction start;
-    # it was 2e-5 with the former 0.5 ms RK4)
+    # the simulator's own integration error: Rosenbrock-W, 1 ms steps, adaptive sub-steps
+    # (the tracking default; 2.5e-5 rad measured; two fixed 0.5 ms sub-steps gave 9e-5 in the
+    # first 5 ms, the stiff friction start, one fixed sub-step 4e-4, the former RK4 2e-5)
     assert res.worst < 2e-4, res.where
     assert check_run(run, tolerances={"resolution": 2e-4}).items["resolution"].passed
 

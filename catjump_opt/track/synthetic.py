@@ -20,7 +20,7 @@ from catjump_opt.errors import CatjumpError
 from catjump_opt.io import write_json
 from catjump_opt.model.coordinates import build_view
 from catjump_opt.params import Environment, RobotParams
-from catjump_opt.sim import ControlSchedule, IntegratorOptions, RunOptions, Simulator
+from catjump_opt.sim import ControlSchedule, RunOptions, Simulator
 from catjump_opt.sim.robot import build_robot_hybrid
 from catjump_opt.track.results import write_simulation_csv
 from catjump_opt.track.runner import RunSettings
@@ -69,8 +69,7 @@ def write_synthetic_run(out: str | Path, land_duration: float = 0.04,
     # the tracking runs' default integrator and step, so that an open-loop replay on the
     # nominal plant reproduces the run (the test of solver/simulator agreement)
     settings = RunSettings()
-    sim = Simulator(hy.system, IntegratorOptions(method=settings.integrator,
-                                                 n_substeps=settings.n_substeps))
+    sim = Simulator(hy.system, settings.integrator_options())
     res = sim.run(x0, "flight", (0.0, t_total), ctrl, ControlSchedule.continuous(1e-3),
                   options=RunOptions(max_step=settings.step))
     touch = [e for e in res.events if e.mode_after == "F:roof"]
