@@ -161,6 +161,10 @@ class ProblemConfig:
         (``problem.impact_start_forces``).  Radau puts no collocation point at a phase's
         start, so otherwise nothing constrains the force there.  Needs torque states
         (``torque_rate_weight > 0``).
+    impact_start_cone : float
+        Fraction of the friction coefficient used by those start rows
+        (``problem.impact_start_cone``, in (0, 1], default 1): below 1 the start force keeps
+        a margin inside the cone (the optimum otherwise sits on its boundary).
     ipopt : dict
         Ipopt options passed through.
     parallel : str
@@ -194,6 +198,7 @@ class ProblemConfig:
     landing_floor_clearance: float = 0.0
     flight_block_margin: float = 0.0
     impact_start_forces: bool = False
+    impact_start_cone: float = 1.0
     ipopt: Mapping[str, Any] = field(default_factory=dict)
     parallel: str = "serial"
     raw: Mapping[str, Any] = field(default_factory=dict)
@@ -333,7 +338,7 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     _keys(prob, {"name", "objective", "weights", "transcription", "degree", "landing_margin",
                  "clearance_smoothing", "description", "torque_rate_weight",
                  "normal_force_margin", "regular_switches", "landing_floor_clearance",
-                 "flight_block_margin", "impact_start_forces"},
+                 "flight_block_margin", "impact_start_forces", "impact_start_cone"},
           "problem")
     regular = prob.get("regular_switches", False)
     if not isinstance(regular, bool):
@@ -344,6 +349,11 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     if not isinstance(start_forces, bool):
         raise ConfigError("problem.impact_start_forces",
                           f"expected true or false, got {start_forces!r}")
+    start_cone = _number(prob.get("impact_start_cone", 1.0), "problem.impact_start_cone",
+                         positive=True)
+    if start_cone > 1.0:
+        raise ConfigError("problem.impact_start_cone",
+                          f"expected a fraction of mu in (0, 1], got {start_cone!r}")
     if start_forces and torque_rate_weight == 0:
         raise ConfigError("problem.impact_start_forces",
                           "needs torques as states (problem.torque_rate_weight > 0): the torque "
@@ -472,6 +482,7 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
         flight_block_margin=_number(prob.get("flight_block_margin", 0.0),
                                     "problem.flight_block_margin", nonneg=True),
         impact_start_forces=start_forces,
+        impact_start_cone=start_cone,
         ipopt=dict(ipopt),
         parallel=parallel,
         raw=dict(cfg),

@@ -79,15 +79,17 @@ def start_accel_names(after: PhaseModel) -> tuple[str, ...]:
 
 
 def impact_link(before: PhaseModel, after: PhaseModel, mu: float, nt: int = 0,
-                start_forces: bool = False, weight: float = 1.0) -> LinkSpec:
+                start_forces: bool = False, weight: float = 1.0,
+                start_cone: float = 1.0) -> LinkSpec:
     """Inelastic touchdown from a flight phase into a stance phase on toe ``c``.
 
     ``start_forces`` (needs ``nt = 6`` torque states): the link also carries the stance's
     accelerations at its first instant, ``ddq0 = START_ACCEL_SCALE * w[2:]``, tied to the
     post-impact state and torques by the equations of motion, and bounds the toe force there
     (``m (a_com + g)``, in units of ``weight`` = m g [N]): normal part >= 0, inside the
-    friction cone.  A Radau stance has no collocation point at its start; without these rows
-    nothing constrains the force in its first instants (``problem.impact_start_forces``).
+    friction cone of ``start_cone * mu``.  A Radau stance has no collocation point at its start;
+    without these rows nothing constrains the force in its first instants
+    (``problem.impact_start_forces``, ``problem.impact_start_cone``).
     """
     if start_forces and nt != 6:
         raise ValueError("impact_link: start_forces needs the torques as states (nt = 6)")
@@ -126,7 +128,8 @@ def impact_link(before: PhaseModel, after: PhaseModel, mu: float, nt: int = 0,
                                                        anchor)
         f = after.toe_force()(q0, dq0, ddq0, anchor)
         fn, ft = ca.dot(nrm, f) / weight, ca.dot(tan, f) / weight
-        g = ca.vertcat(g, eom, fn, mu * fn - ft, mu * fn + ft)
+        mu_s = start_cone * mu
+        g = ca.vertcat(g, eom, fn, mu_s * fn - ft, mu_s * fn + ft)
         lb = np.concatenate([lb, np.zeros(n), np.zeros(3)])
         ub = np.concatenate([ub, np.zeros(n), np.full(3, np.inf)])
         w_names += start_accel_names(after)

@@ -217,7 +217,8 @@ def build_jump_problem(cfg: ProblemConfig, cache: JumpCache | None = None) -> Ju
         else:
             links.append(impact_link(before, after, cfg.env.mu(after.config.surface),
                                      n_torque_states(cfg), start_forces=cfg.impact_start_forces,
-                                     weight=cfg.robot.mass * cfg.robot.g))
+                                     weight=cfg.robot.mass * cfg.robot.g,
+                                     start_cone=cfg.impact_start_cone))
     spec = ProblemSpec(phases=tuple(specs), links=tuple(links))
     return JumpProblem(cfg, spec, tuple(models), views, q0, source)
 

@@ -36,9 +36,10 @@ def _raw(**problem):
     return raw
 
 
-@pytest.fixture(scope="module")
-def jump():
-    return build_jump_problem(parse_config(_raw(impact_start_forces=True)))
+@pytest.fixture(scope="module", params=[1.0, 0.8])
+def jump(request):
+    return build_jump_problem(parse_config(_raw(impact_start_forces=True,
+                                                impact_start_cone=request.param)))
 
 
 def test_start_rows_match_the_redundant_kkt_dynamics(jump):
@@ -52,7 +53,7 @@ def test_start_rows_match_the_redundant_kkt_dynamics(jump):
     fd = build_forward_dynamics(model, ContactMode(R="wall"))
     idx = [Q_NAMES.index(nm) for nm in pm.view.names]
     weight = cfg.robot.mass * cfg.robot.g
-    mu = cfg.env.mu("wall")
+    mu = cfg.env.mu("wall") * cfg.impact_start_cone
     nrm, tan = np.array(surface_normal("wall")), np.array(surface_tangent("wall"))
     anchor = np.array([cfg.env.wall_x, 0.25])
     X = np.concatenate([anchor, env_values(cfg)])
@@ -77,13 +78,16 @@ def test_start_rows_match_the_redundant_kkt_dynamics(jump):
                                    atol=1e-9)
 
 
-def test_the_option_needs_torque_states_and_a_bool():
+def test_bad_values_are_named():
     raw = _raw(impact_start_forces=True)
     raw["problem"]["torque_rate_weight"] = 0.0
     with pytest.raises(ConfigError, match="impact_start_forces"):
         parse_config(raw)
     with pytest.raises(ConfigError, match="impact_start_forces"):
         parse_config(_raw(impact_start_forces="yes"))
+    for bad in (0.0, 1.5):
+        with pytest.raises(ConfigError, match="impact_start_cone"):
+            parse_config(_raw(impact_start_cone=bad))
 
 
 def test_without_the_option_the_link_has_only_the_impulse():
