@@ -63,6 +63,12 @@ def _rk4_step(fd: ca.Function, n: int, p: np.ndarray) -> ca.Function:
                             2 * n, 6)
 
 
+def _view_params(result, pm, spec) -> np.ndarray:
+    """The phase's view parameters (the stance anchor ``(X, Y)`` [m]; empty in flight)."""
+    return np.array([result.params[pm.name][k] for k in spec.p_names[: pm.view.n_params]],
+                    dtype=float)
+
+
 def _chained(step: ca.Function, nx: int, substeps: int) -> ca.Function:
     """``(x0 (nx), taus (6, substeps + 1), h) -> x`` after ``substeps`` RK4 steps of ``step``."""
     x0 = ca.MX.sym("x0", nx)
@@ -95,8 +101,7 @@ def integration_errors(problem: JumpProblem, result, substeps: int = 40,
             continue
         seg = result.trajectory.segment(pm.name)
         n = pm.n
-        p = np.array([result.params[pm.name][k] for k in spec.p_names[: pm.view.n_params]],
-                     dtype=float)
+        p = _view_params(result, pm, spec)
         fd = pm.view.forward_dynamics(pm.mode)
         step = _rk4_step(fd, n, p)
         frac = np.asarray(spec.mesh_fractions(), dtype=float)
@@ -231,8 +236,7 @@ def phase_momentum_balance(problem: JumpProblem, result, n_per_interval: int = 2
         if pm.is_double:  # the held fore toe's force has a moment too: no closed balance
             continue
         seg = dense.segment(pm.name)
-        p = np.array([result.params[pm.name][k] for k in spec.p_names[: pm.view.n_params]],
-                     dtype=float)
+        p = _view_params(result, pm, spec)
         L, Lb = momentum_balance(pm.view, pm.mode, seg.t, seg.x, p)
         out[pm.name] = MomentumBalance(pm.name, np.asarray(seg.t, dtype=float), L, Lb)
     return out

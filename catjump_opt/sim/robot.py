@@ -484,7 +484,7 @@ class RobotHybrid:
         out = {}
         for i, (chain, surface) in enumerate(st.mode.contacts):
             f = -lam_v[2 * i: 2 * i + 2]
-            out[chain] = (float(f @ surface_normal(surface)), float(f @ surface_tangent(surface)))
+            out[chain] = _nt(f, surface)
         return out
 
     def normal_forces(self, x: np.ndarray, u: np.ndarray,
@@ -598,11 +598,15 @@ def _contact_of(x: np.ndarray, chain: str, env: Environment) -> str | None:
     return None
 
 
-def _toe_nt(x: np.ndarray, vec: np.ndarray, chain: str, surface: str) -> tuple[float, float]:
+def _nt(v: np.ndarray, surface: str) -> tuple[float, float]:
+    """Normal and tangential components of a world 2-vector ``v`` on ``surface``."""
+    return float(np.dot(surface_normal(surface), v)), float(np.dot(surface_tangent(surface), v))
+
+
+def _toe_nt(vec: np.ndarray, chain: str, surface: str) -> tuple[float, float]:
     """Normal and tangential components of the toe rows ``vec[o:o+2]`` of a 12-vector."""
     o = CHAIN_OFFSET[chain]
-    v = vec[o: o + 2]
-    return float(np.dot(surface_normal(surface), v)), float(np.dot(surface_tangent(surface), v))
+    return _nt(vec[o: o + 2], surface)
 
 
 def _stick_impact(parts: _Parts, after: ContactMode, xm: np.ndarray):
@@ -619,7 +623,7 @@ def _stick_impact(parts: _Parts, after: ContactMode, xm: np.ndarray):
             if c in slide:
                 continue
             P = -Lam_v[2 * i: 2 * i + 2]
-            p_n, p_t = float(np.dot(surface_normal(sf), P)), float(np.dot(surface_tangent(sf), P))
+            p_n, p_t = _nt(P, sf)
             if p_n > 0.0 and abs(p_t) > parts.env.mu(sf) * p_n:
                 new[c] = -1 if p_t > 0 else 1
         if not new:
@@ -646,16 +650,16 @@ def _consistent(parts: _Parts, st: ContactState, x: np.ndarray, u: np.ndarray,
     dq = x[NQ:]
     for i, (c, sf) in enumerate(st.mode.contacts):
         f = -lam_v[2 * i: 2 * i + 2]
-        f_n, f_t = float(np.dot(surface_normal(sf), f)), float(np.dot(surface_tangent(sf), f))
+        f_n, f_t = _nt(f, sf)
         sg = st.sign(c)
         if f_n < 0.0 or (sg == 0 and abs(f_t) > parts.env.mu(sf) * f_n):
             return False
-        if sg != 0 and abs(_toe_nt(x, dq, c, sf)[1]) <= STICK_SPEED \
-                and sg * _toe_nt(x, ddq, c, sf)[1] < 0.0:
+        if sg != 0 and abs(_toe_nt(dq, c, sf)[1]) <= STICK_SPEED \
+                and sg * _toe_nt(ddq, c, sf)[1] < 0.0:
             return False
     for c, sf in released.items():
-        v_n = _toe_nt(x, dq, c, sf)[0]
-        if v_n <= REST_SPEED and _toe_nt(x, ddq, c, sf)[0] < 0.0:
+        v_n = _toe_nt(dq, c, sf)[0]
+        if v_n <= REST_SPEED and _toe_nt(ddq, c, sf)[0] < 0.0:
             return False
     return True
 
@@ -669,7 +673,7 @@ def _toe_options(parts: _Parts, pinned: ContactMode, x: np.ndarray, u: np.ndarra
     lam_v = np.asarray(parts.fast("fd", ContactState(pinned))(x[:NQ], x[NQ:], u)[2]).ravel()
     opts: dict[str, list[int | None]] = {}
     for i, (c, sf) in enumerate(pinned.contacts):
-        v_t = _toe_nt(x, x[NQ:], c, sf)[1]
+        v_t = _toe_nt(x[NQ:], c, sf)[1]
         if abs(v_t) > STICK_SPEED:
             opts[c] = [1 if v_t > 0 else -1, None]
             continue
@@ -713,7 +717,7 @@ def _jam(parts: _Parts, pinned: ContactMode, x: np.ndarray, u: np.ndarray
     chosen again at rest.  Returns ``(state or None, x+, Lambda_v)``; ``None`` if no toe
     slides or nothing is consistent after the impulse either.
     """
-    if not any(abs(_toe_nt(x, x[NQ:], c, sf)[1]) > STICK_SPEED for c, sf in pinned.contacts):
+    if not any(abs(_toe_nt(x[NQ:], c, sf)[1]) > STICK_SPEED for c, sf in pinned.contacts):
         return None, x, np.zeros(2 * len(pinned.contacts))
     dqp, _, Lam_v = parts.fast("impact", ContactState(pinned))(x[:NQ], x[NQ:])
     xp = np.concatenate([x[:NQ], dqp])
@@ -744,7 +748,7 @@ def _sinks(parts: _Parts, cm: ContactMode, x: np.ndarray, u: np.ndarray,
     if not released:
         return False
     ddq = np.asarray(parts.fast("fd", ContactState(cm))(x[:NQ], x[NQ:], u)[0]).ravel()
-    return any(_toe_nt(x, x[NQ:], c, sf)[0] <= REST_SPEED and _toe_nt(x, ddq, c, sf)[0] < 0.0
+    return any(_toe_nt(x[NQ:], c, sf)[0] <= REST_SPEED and _toe_nt(ddq, c, sf)[0] < 0.0
                for c, sf in released.items())
 
 
@@ -756,7 +760,7 @@ def _paradox_error(where: str, pinned: ContactMode, x: np.ndarray, u: np.ndarray
     if rel:
         ddq = parts.fast("fd", ContactState(st))(x[:NQ], x[NQ:], u)[0]
         c, sf = next(iter(rel.items()))
-        a_n = _toe_nt(x, np.asarray(ddq).ravel(), c, sf)[0]
+        a_n = _toe_nt(np.asarray(ddq).ravel(), c, sf)[0]
         detail = (f": toe {c} on the {sf} would have to pull to stay pinned and accelerates into "
                   f"the {sf} when free (a_n = {a_n:.3g} m/s^2)")
     model = "Coulomb contacts, stick, slide or free: a Painleve case" if parts.sliding else \

@@ -50,8 +50,6 @@ CONTROLLERS = ("open-loop", "feedforward", "tvlqr", "ilc")
 
 #: Default integration step [s] per integrator.
 DEFAULT_STEP = {"rosw": 1e-3, "rk4": 5e-4, "cvodes": 1e-3}
-#: Default integrator sub-steps per step (fixed sub-stepping).
-DEFAULT_SUBSTEPS: dict[str, int] = {}
 #: Default adaptive sub-stepping (``IntegratorOptions.tol``, positions only) per integrator,
 #: used when ``RunSettings.substeps`` is None: one sub-step per 1 ms period, refined where the
 #: embedded ROS34PW2 estimate of the position error exceeds 1e-4 (docs/tracking.md, update
@@ -160,9 +158,8 @@ class RunSettings:
 
     @property
     def n_substeps(self) -> int:
-        """Integrator sub-steps per step (``substeps`` or the integrator's default)."""
-        return self.substeps if self.substeps is not None else \
-            DEFAULT_SUBSTEPS.get(self.integrator, 1)
+        """Integrator sub-steps per step (``substeps``, else 1: refined by ``tol`` for rosw)."""
+        return self.substeps if self.substeps is not None else 1
 
     @property
     def tol(self) -> float | None:
