@@ -28,7 +28,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from catjump_opt.config import ProblemConfig, load_config
+from catjump_opt.config import ProblemConfig, load_config, with_intervals
 from catjump_opt.errors import ConfigError
 
 #: Evaluation functions reported, in table order (CasADi's names without ``nlp_``).
@@ -83,6 +83,10 @@ class SolveFigures:
         Part of ``linear_solver_cpu_s`` in back-solves [s].
     compiled_blocks : int
         Blocks (phases and the rest block) whose derivatives ran as compiled C.
+    coarse_time_s : float
+        ``[solver] coarse_start``: wall time of the coarse first solve, whole [s] (0 without).
+    coarse_iterations : int
+        Its Ipopt iterations (0 without).
     """
 
     label: str
@@ -107,11 +111,13 @@ class SolveFigures:
     factorizations: int = -1
     backsolve_cpu_s: float = float("nan")
     compiled_blocks: int = 0
+    coarse_time_s: float = 0.0
+    coarse_iterations: int = 0
 
     @property
     def total_time_s(self) -> float:
-        """Model + build + solve [s]."""
-        return self.model_time_s + self.build_time_s + self.solve_time_s
+        """Coarse first solve (if any) + model + build + solve [s]."""
+        return self.coarse_time_s + self.model_time_s + self.build_time_s + self.solve_time_s
 
     @property
     def per_iteration_ms(self) -> float:
@@ -211,16 +217,6 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def with_intervals(cfg: ProblemConfig, factor: float = 1.0, divisor: int = 1,
-                   minimum: int = 2) -> ProblemConfig:
-    """``cfg`` with every phase's intervals scaled by ``factor / divisor`` (at least
-    ``minimum``)."""
-    phases = tuple(dataclasses.replace(
-        pc, intervals=max(minimum, int(round(pc.intervals * factor / divisor))))
-        for pc in cfg.phases)
-    return dataclasses.replace(cfg, phases=phases)
-
-
 def with_roof(cfg: ProblemConfig, shift: float) -> ProblemConfig:
     """``cfg`` with the roof moved up by ``shift`` [m]."""
     return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env,
@@ -301,6 +297,7 @@ def _profiled_solve(label: str, cfg: ProblemConfig, opts: Mapping[str, Any], n_i
 def _figures(label: str, sol, n_intervals: int, cpu: float) -> SolveFigures:
     r = sol.result
     evals = {k[len("nlp_"):]: v for k, v in r.evaluations.items() if k.startswith("nlp_")}
+    stage = getattr(sol, "coarse", None)
     return SolveFigures(
         label=label, n_var=int(r.x_nlp.size), n_con=int(r.lam_g.size),
         n_intervals=n_intervals, model_time_s=float(sol.setup_time_s),
@@ -310,12 +307,14 @@ def _figures(label: str, sol, n_intervals: int, cpu: float) -> SolveFigures:
         ipopt_time_s=float(r.ipopt_time_s), evaluations=evals,
         max_violation=float(r.max_violation.value), peak_rss_mb=_peak_rss_mb(),
         cpu_time_s=cpu, compiled_blocks=len(getattr(r, "compiled_blocks", ())),
+        coarse_time_s=stage.time_s if stage is not None else 0.0,
+        coarse_iterations=stage.iterations if stage is not None else 0,
     )
 
 
 def run_bench(config: str | Path, *, quick: bool = False, warm: bool = False,
               scaling: bool = False, baseline: bool = False,
-              factors: Sequence[int] = (1, 2, 4), refine: bool = True,
+              factors: Sequence[int] = (1, 2, 4), refine: bool = True, coarse: bool = True,
               ipopt: Mapping[str, Any] | None = None, log=None, codegen: str | None = None,
               compare_codegen: bool = False) -> BenchReport:
     """Run the benchmark on the jump of ``config``.
@@ -333,6 +332,9 @@ def run_bench(config: str | Path, *, quick: bool = False, warm: bool = False,
     refine : bool
         In the scaling table, also solve each refined mesh starting from the 1x solution
         (re-gridded through its interpolating polynomials; label ``"<k>x<1x"``).
+    coarse : bool
+        In the scaling table, also solve each refined mesh with ``[solver] coarse_start = k``
+        (label ``"<k>x coarse"``: the 1x mesh solved cold first, inside the timed solve).
     ipopt : mapping, optional
         Extra Ipopt options for every solve (e.g. ``{"max_iter": 50}``).
     log : callable, optional
@@ -389,6 +391,10 @@ def run_bench(config: str | Path, *, quick: bool = False, warm: bool = False,
                     say(f"scaling {k}x from the 1x solution")
                     table.append(_profiled_solve(f"{k}x<1x", cfg_k, opts, n_k,
                                                  warm_start=from_result(sol.result))[0])
+                if coarse:
+                    say(f"scaling {k}x with coarse_start = {k} (the 1x mesh solved first)")
+                    table.append(_profiled_solve(f"{k}x coarse", dataclasses.replace(
+                        cfg_k, coarse_start=k), opts, n_k)[0])
     compare = ()
     if compare_codegen:
         compare = _compare_codegen(cfg, opts, n_int, say)
@@ -692,14 +698,20 @@ def format_report(rep: BenchReport) -> str:
         out.append(_row("CPU time, model+build+solve [s]", f"{w.cpu_time_s:.3f}"))
         out.append(_row("max constraint violation", f"{w.max_violation:.2e}"))
     if rep.scaling:
-        out += ["", "mesh refinement (<1x: started from the 1x solution)",
-                f"  {'mesh':<6}{'intervals':>10}{'variables':>10}{'iter':>6}{'solve[s]':>10}"
-                f"{'ms/iter':>9}{'time/1x':>9}{'objective':>12}  status"]
+        out += ["", "mesh refinement (<1x: started from the 1x solution; coarse: "
+                "[solver] coarse_start = k, the 1x mesh solved first, its time and iterations "
+                "included in whole[s] and +coarse)",
+                f"  {'mesh':<9}{'intervals':>10}{'variables':>10}{'iter':>6}{'+coarse':>8}"
+                f"{'solve[s]':>10}{'ms/iter':>9}{'time/1x':>9}{'whole[s]':>10}{'whole/1x':>9}"
+                f"{'objective':>12}  status"]
         t1 = rep.scaling[0].solve_time_s
+        w1 = rep.scaling[0].total_time_s
         for s in rep.scaling:
-            out.append(f"  {s.label:<6}{s.n_intervals:>10}{s.n_var:>10}{s.iterations:>6}"
+            out.append(f"  {s.label:<9}{s.n_intervals:>10}{s.n_var:>10}{s.iterations:>6}"
+                       f"{s.coarse_iterations:>8}"
                        f"{s.solve_time_s:>10.3f}{s.per_iteration_ms:>9.2f}"
-                       f"{s.solve_time_s / max(t1, 1e-12):>9.2f}{s.objective:>12.6g}  "
+                       f"{s.solve_time_s / max(t1, 1e-12):>9.2f}{s.total_time_s:>10.3f}"
+                       f"{s.total_time_s / max(w1, 1e-12):>9.2f}{s.objective:>12.6g}  "
                        f"{s.status}")
     if rep.codegen_compare:
         out += ["", "codegen: cold start with SX (virtual machine) and compiled C derivatives",

@@ -14,9 +14,11 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from catjump_opt.errors import ConfigError
 from catjump_opt.params import (
@@ -172,6 +174,12 @@ class ProblemConfig:
         derivatives mapped over the mesh (``[solver] parallel``).  Measured on 2 cores,
         wall-and-roof jump: threads were slower (49.7 vs 32.1 ms per iteration; the per-phase
         maps of 5-12 intervals are too small), so ``'serial'`` is the default.
+    coarse_start : int
+        ``[solver] coarse_start`` (integer >= 1, default 1 = off): with ``k > 1`` the jump is
+        first solved cold on every phase's intervals divided by ``k`` (at least 2; custom
+        ``mesh`` lengths merged group by group, see :func:`with_intervals`), and the config's
+        own mesh is then solved from that solution (mesh continuation,
+        :func:`catjump_opt.jump.solve.solve_jump`).
     raw : dict
         The config as resolved (for ``solution.json``).
     """
@@ -201,6 +209,7 @@ class ProblemConfig:
     impact_start_cone: float = 1.0
     ipopt: Mapping[str, Any] = field(default_factory=dict)
     parallel: str = "serial"
+    coarse_start: int = 1
     raw: Mapping[str, Any] = field(default_factory=dict)
 
     def start(self, key: str) -> float:
@@ -432,13 +441,17 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
         joints = [_number(x, f"initial.joints[{i}]") for i, x in enumerate(joints)]
 
     solver = _table(cfg, "solver", "solver")
-    _keys(solver, {"ipopt", "parallel"}, "solver")
+    _keys(solver, {"ipopt", "parallel", "coarse_start"}, "solver")
     ipopt = solver.get("ipopt", {})
     if not isinstance(ipopt, dict):
         raise ConfigError("solver.ipopt", "expected a table of Ipopt options")
     parallel = solver.get("parallel", "serial")
     if parallel not in ("serial", "thread"):
         raise ConfigError("solver.parallel", f"expected 'serial' or 'thread', got {parallel!r}")
+    coarse = solver.get("coarse_start", 1)
+    if isinstance(coarse, bool) or not isinstance(coarse, int) or coarse < 1:
+        raise ConfigError("solver.coarse_start",
+                          f"expected an integer >= 1 (1 = off), got {coarse!r}")
 
     raw_phases = cfg.get("phases")
     if not isinstance(raw_phases, list) or not raw_phases:
@@ -485,8 +498,39 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
         impact_start_cone=start_cone,
         ipopt=dict(ipopt),
         parallel=parallel,
+        coarse_start=coarse,
         raw=dict(cfg),
     )
+
+
+def with_intervals(cfg: ProblemConfig, factor: float = 1.0, divisor: int = 1,
+                   minimum: int = 2) -> ProblemConfig:
+    """``cfg`` with every phase's intervals scaled by ``factor / divisor`` (at least ``minimum``).
+
+    A phase with custom relative interval lengths (``mesh``) keeps its grading: with an
+    integer ``factor`` (and ``divisor`` 1) each interval is split into ``factor`` equal parts;
+    otherwise the old intervals are merged into the new count by equal groups of the old
+    ones (``numpy.array_split`` order, so the grading is kept where it was fine).  Nothing else
+    changes (``raw`` keeps the file's values).
+    """
+    if not (math.isfinite(factor) and factor > 0):
+        raise ConfigError("factor", f"must be a finite number > 0, got {factor!r}")
+    if isinstance(divisor, bool) or not isinstance(divisor, int) or divisor < 1:
+        raise ConfigError("divisor", f"must be an integer >= 1, got {divisor!r}")
+    phases = []
+    for pc in cfg.phases:
+        n = max(minimum, int(round(pc.intervals * factor / divisor)))
+        mesh = pc.mesh
+        if mesh is not None and n != pc.intervals:
+            old = np.asarray(mesh, dtype=float)
+            if divisor == 1 and float(factor).is_integer() and n == pc.intervals * factor:
+                mesh = tuple(np.repeat(old / factor, int(factor)).tolist())
+            elif n < pc.intervals:
+                mesh = tuple(float(g.sum()) for g in np.array_split(old, n))
+            else:
+                mesh = None
+        phases.append(replace(pc, intervals=n, mesh=mesh))
+    return replace(cfg, phases=tuple(phases))
 
 
 def load_config(path: str | Path) -> ProblemConfig:

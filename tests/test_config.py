@@ -4,6 +4,7 @@ import copy
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from catjump_opt.config import load_config, parse_config
@@ -143,3 +144,39 @@ def test_solver_parallel_is_checked_and_passed_on():
     raw["solver"]["parallel"] = "openmp"
     with pytest.raises(ConfigError, match="solver.parallel"):
         parse_config(raw)
+
+
+def test_coarse_start_parses_and_rejects_bad_values(base):
+    assert parse_config(base).coarse_start == 1
+    base["solver"] = {"coarse_start": 4}
+    assert parse_config(base).coarse_start == 4
+    for bad in (0, -2, 2.5, True, "4"):
+        base["solver"] = {"coarse_start": bad}
+        _expect(base, "solver.coarse_start")
+
+
+def test_with_intervals_scales_counts_and_keeps_the_grading():
+    from catjump_opt.config import with_intervals
+
+    cfg = load_config(PROBLEMS / "wall_roof_jump_resolved.toml")
+    graded = [p for p in cfg.phases if p.mesh is not None]
+    assert graded, "the resolved config has graded meshes"
+    for factor, divisor in ((2, 1), (1, 2), (1, 3)):
+        new = with_intervals(cfg, factor=factor, divisor=divisor)
+        for old, p in zip(cfg.phases, new.phases, strict=True):
+            assert p.intervals == max(2, round(old.intervals * factor / divisor))
+            if old.mesh is None:
+                assert p.mesh is None
+                continue
+            assert len(p.mesh) == p.intervals
+            rel_old = np.cumsum(old.mesh) / np.sum(old.mesh)
+            rel_new = np.cumsum(p.mesh) / np.sum(p.mesh)
+            # every new interval end is an old one (merged or split, never moved)
+            if factor > 1:
+                assert np.allclose(rel_new[factor - 1::factor], rel_old)
+            else:
+                assert all(np.isclose(rel_old, e).any() for e in rel_new)
+    with pytest.raises(ConfigError, match="divisor"):
+        with_intervals(cfg, divisor=0)
+    with pytest.raises(ConfigError, match="factor"):
+        with_intervals(cfg, factor=float("nan"))

@@ -44,7 +44,8 @@ def _run(args: argparse.Namespace) -> int:
         ipopt["max_iter"] = args.max_iter
     rep = run_bench(args.config or _default_config(), quick=args.quick, warm=args.warm,
                     scaling=args.scaling, baseline=args.baseline, factors=args.factors,
-                    refine=not args.no_refine, ipopt=ipopt, codegen=args.codegen,
+                    refine=not args.no_refine, coarse=not args.no_coarse,
+                    ipopt=ipopt, codegen=args.codegen,
                     compare_codegen=args.compare_codegen,
                     log=lambda m: print(f"[bench] {m}", file=sys.stderr, flush=True))
     sys.stdout.write(format_report(rep))
@@ -70,6 +71,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="interval multipliers of --scaling (default 1,2,4)")
     p.add_argument("--no-refine", action="store_true",
                    help="--scaling: skip the refined meshes started from the 1x solution")
+    p.add_argument("--no-coarse", action="store_true",
+                   help="--scaling: skip the refined meshes solved with coarse_start = k")
     p.add_argument("--baseline", action="store_true",
                    help="also solve the straightforward variant (Opti, MX, trapezoidal)")
     p.add_argument("--max-iter", type=int, default=None, help="Ipopt max_iter for every solve")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 
@@ -20,6 +21,9 @@ def register(sub) -> None:
                         "is below TOL [rad, m] (jump.refine; writes refinement.json)")
     p.add_argument("--refine-rounds", type=int, default=3, metavar="N",
                    help="re-solves of --refine (default 3)")
+    p.add_argument("--coarse-start", type=int, metavar="K", default=None,
+                   help="solve first on every phase's intervals divided by K, then the "
+                        "config's mesh from that solution (overrides [solver] coarse_start)")
     p.set_defaults(func=run)
 
 
@@ -29,6 +33,12 @@ def run(args) -> int:
     from catjump_opt.ocp.solve import print_progress
 
     cfg = load_config(args.config)
+    if args.coarse_start is not None:
+        if args.coarse_start < 1:
+            print(f"catjump solve: --coarse-start must be an integer >= 1, got "
+                  f"{args.coarse_start}", file=sys.stderr)
+            return 2
+        cfg = replace(cfg, coarse_start=args.coarse_start)
     warm = load_warm_start(args.warm_start) if args.warm_start else None
     progress = None if args.quiet else print_progress(stream=sys.stdout, every=5)
     print(f"catjump solve {args.config}: {len(cfg.phases)} phases "
@@ -50,6 +60,11 @@ def run(args) -> int:
               f"(tolerance {args.refine:g}); wrote refinement.json")
     r = sol.result
     v = r.max_violation
+    if sol.coarse is not None:
+        c = sol.coarse
+        print(f"coarse start: {c.intervals} intervals (/{c.divisor}), {c.iterations} "
+              f"iterations, {c.status}, {c.time_s:.2f} s"
+              + ("" if c.used else " — NOT used (failed), the fine mesh started cold"))
     print(f"status: {r.status}  success: {r.success}")
     print(f"iterations: {r.iterations}  objective: {r.objective:.6g}  "
           f"solve: {r.solve_time_s:.2f} s (build {r.build_time_s:.2f} s, "

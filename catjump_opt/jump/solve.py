@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import pickle
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from catjump_opt import __version__
-from catjump_opt.config import ProblemConfig
+from catjump_opt.config import ProblemConfig, with_intervals
 from catjump_opt.errors import CatjumpError
 from catjump_opt.io import write_json, write_trajectory_csv
 from catjump_opt.jump.export import contacts_of, robot_trajectory
@@ -42,12 +42,15 @@ class JumpSolution:
         rows.
     setup_time_s : float
         Model, posture selection, guess and problem construction before the NLP [s].
+    coarse : CoarseStage or None
+        The first solve of ``[solver] coarse_start`` (``None`` when off or warm-started).
     """
 
     problem: JumpProblem
     result: SolveResult
     trajectory: Trajectory
     setup_time_s: float
+    coarse: CoarseStage | None = None
 
     @property
     def success(self) -> bool:
@@ -141,8 +144,41 @@ class JumpSolution:
                 "objective": r.objective,
                 "max_violation": {"value": v.value, "phase": v.phase, "node": v.node,
                                   "constraint": v.constraint, "component": v.component},
+                "coarse_start": None if self.coarse is None else self.coarse.to_dict(),
             },
         }
+
+
+@dataclass(frozen=True)
+class CoarseStage:
+    """The coarse first solve of ``[solver] coarse_start`` (mesh continuation).
+
+    Attributes
+    ----------
+    divisor : int
+        Every phase's intervals were divided by this (at least 2 intervals).
+    intervals : int
+        Collocation intervals of the coarse problem, all phases.
+    status : str
+        Its Ipopt status.
+    used : bool
+        Whether the fine solve started from it (only from a successful coarse solve; after a
+        failed one the fine mesh starts from the cold-start guess instead).
+    iterations : int
+    time_s : float
+        Wall time of the whole coarse stage (problem, guess, build, solve) [s].
+    """
+
+    divisor: int
+    intervals: int
+    status: str
+    used: bool
+    iterations: int
+    time_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"divisor": self.divisor, "intervals": self.intervals, "status": self.status,
+                "used": self.used, "iterations": self.iterations, "time_s": self.time_s}
 
 
 def transcription_of(cfg: ProblemConfig):
@@ -166,7 +202,17 @@ def solve_jump(cfg: ProblemConfig, warm_start: Guess | None = None, progress=Non
         Reuse views, the selected crouch, derivatives and Ipopt instances of earlier solves
         (a warm re-solve after moving the roof then skips the posture search, the
         derivative build and the solver set-up; see :class:`JumpCache`).
+
+    With ``[solver] coarse_start = k > 1`` and no ``warm_start``, the jump is first solved
+    cold on every phase's intervals divided by ``k`` and the config's mesh then starts from
+    that solution, re-gridded (:func:`catjump_opt.ocp.guess.from_result`; the multipliers
+    do not carry over between meshes).  A fine mesh converges from there in far fewer
+    iterations than from the kinematic guess (README, Performance).  A failed coarse solve is
+    not used: the fine mesh then starts cold (``JumpSolution.coarse.used`` is ``False``).
     """
+    coarse = None
+    if warm_start is None and cfg.coarse_start > 1:
+        coarse, warm_start = _coarse_stage(cfg, progress, ipopt, cache)
     t0 = time.perf_counter()
     problem = build_jump_problem(cfg, cache)
     guess = warm_start if warm_start is not None else initial_guess(problem)
@@ -178,7 +224,21 @@ def solve_jump(cfg: ProblemConfig, warm_start: Guess | None = None, progress=Non
                    progress=progress, cache=cache.solver if cache is not None else None,
                    parallel=cfg.parallel)
     traj = robot_trajectory(problem, result.dense(DENSE_PER_INTERVAL))
-    return JumpSolution(problem, result, traj, setup)
+    return JumpSolution(problem, result, traj, setup, coarse)
+
+
+def _coarse_stage(cfg: ProblemConfig, progress, ipopt: dict | None,
+                  cache: JumpCache | None) -> tuple[CoarseStage, Guess | None]:
+    """Solve ``cfg`` on the coarse mesh of ``coarse_start``; the stage and the fine guess."""
+    t0 = time.perf_counter()
+    k = cfg.coarse_start
+    small = replace(with_intervals(cfg, divisor=k), coarse_start=1)
+    sol = solve_jump(small, progress=progress, ipopt=ipopt, cache=cache)
+    r = sol.result
+    stage = CoarseStage(divisor=k, intervals=sum(pc.intervals for pc in small.phases),
+                        status=r.status, used=bool(r.success), iterations=r.iterations,
+                        time_s=time.perf_counter() - t0)
+    return stage, (from_result(r) if r.success else None)
 
 
 def write_run(sol: JumpSolution, out: str | Path, plots: bool = True) -> Path:
