@@ -80,9 +80,16 @@ def test_bench_command_prints_every_field(tmp_path, capsys):
     assert set(cold["evaluations"]) >= {"f", "g", "grad_f", "jac_g", "hess_l"}
     assert all(cold["evaluations"][k]["calls"] >= 1 for k in ("f", "g", "jac_g", "hess_l"))
     assert data["warm"]["n_var"] == n_var
-    assert [s["label"] for s in data["scaling"]] == ["1x", "2x", "2x<1x"]
+    assert [s["label"] for s in data["scaling"]] == ["1x", "2x", "2x<1x", "2x coarse"]
     assert data["scaling"][1]["n_intervals"] == 2 * sum(n_int)
     assert data["scaling"][2]["n_var"] == data["scaling"][1]["n_var"]
+    # coarse_start = 2: the 1x mesh (3 iterations, the max) solved first, inside the total
+    coarse = data["scaling"][3]
+    assert coarse["n_var"] == data["scaling"][1]["n_var"]
+    assert coarse["coarse_iterations"] == 3 and coarse["coarse_time_s"] > 0
+    assert coarse["total_time_s"] > coarse["coarse_time_s"] + coarse["solve_time_s"]
+    assert data["scaling"][1]["coarse_iterations"] == 0
+    assert "2x coarse" in text and "whole/1x" in text
     # trapezoidal baseline on the same state points: the same number of variables
     assert data["baseline"]["n_var"] == n_var
     assert data["baseline_ratio"] > 0 and data["baseline_cpu_ratio"] > 0
