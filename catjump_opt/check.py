@@ -12,7 +12,8 @@ formulation.  At every knot row (``knot = 1``) it verifies:
 * ``contact``: a pinned toe on its surface, at a fixed point through the phase, with zero
   velocity and acceleration;
 * ``normal_force`` (>= 0 in contact; forces exactly zero on a free toe) and
-  ``friction_cone`` (``|f_t| <= mu f_n``) [N];
+  ``friction_cone`` (``|f_t| <= c mu f_n`` with ``c`` the run's ``problem.cone_fraction``,
+  default 1: the plan's cone, not only the real one) [N];
 * ``penetration``: every point of the robot above the floor and outside the block
   ``x <= wall_x, y <= roof_y`` (the contacting toe excepted) [m];
 * ``torque_limit`` and ``joint_limit``;
@@ -150,6 +151,8 @@ def _check_table(table: TrajectoryTable, sol: dict, robot: RobotParams, env: Env
     B = model.B
     tau_max = limits.get("tau_max")
     jmin, jmax = limits.get("joint_min"), limits.get("joint_max")
+    # the plan's friction cones: problem.cone_fraction of mu (a margin inside the real cone)
+    cone = float(sol.get("config", {}).get("problem", {}).get("cone_fraction", 1.0))
     anchors: dict[tuple[str, str], np.ndarray] = {}
     for i in np.nonzero(knot)[0]:
         where = f"phase {table.phase[i]}, t = {t[i]:.4f} s (row {i + 2})"
@@ -183,7 +186,7 @@ def _check_table(table: TrajectoryTable, sol: dict, robot: RobotParams, env: Env
             fn = float(np.dot(surface_normal(surface), fc))
             ft = float(np.dot(surface_tangent(surface), fc))
             it["normal_force"].update(max(0.0, -fn), where + f", toe {chain}")
-            it["friction_cone"].update(max(0.0, abs(ft) - env.mu(surface) * fn),
+            it["friction_cone"].update(max(0.0, abs(ft) - cone * env.mu(surface) * fn),
                                        where + f", toe {chain}")
         pts = np.array(model.points(q))
         worst, wname = 0.0, ""

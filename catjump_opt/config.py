@@ -167,6 +167,11 @@ class ProblemConfig:
         Fraction of the friction coefficient used by those start rows
         (``problem.impact_start_cone``, in (0, 1], default 1): below 1 the start force keeps
         a margin inside the cone (the optimum otherwise sits on its boundary).
+    cone_fraction : float
+        ``problem.cone_fraction`` in (0, 1], default 1: the plan's friction cones (stance paths,
+        impact impulses, start-of-stance forces, the crouch) use ``cone_fraction * mu`` of
+        ``environment.mu``, which the simulator keeps: a friction margin, so that a perturbed
+        robot following the plan stays inside the real cone (:meth:`plan_mu`).
     ipopt : dict
         Ipopt options passed through.
     parallel : str
@@ -207,10 +212,15 @@ class ProblemConfig:
     flight_block_margin: float = 0.0
     impact_start_forces: bool = False
     impact_start_cone: float = 1.0
+    cone_fraction: float = 1.0
     ipopt: Mapping[str, Any] = field(default_factory=dict)
     parallel: str = "serial"
     coarse_start: int = 1
     raw: Mapping[str, Any] = field(default_factory=dict)
+
+    def plan_mu(self, surface: str) -> float:
+        """Friction coefficient the plan uses on ``surface``: ``cone_fraction * env.mu``."""
+        return self.cone_fraction * self.env.mu(surface)
 
     def start(self, key: str) -> float:
         """A start-of-jump setting of ``initial`` (:data:`START_DEFAULTS` if absent)."""
@@ -347,7 +357,8 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     _keys(prob, {"name", "objective", "weights", "transcription", "degree", "landing_margin",
                  "clearance_smoothing", "description", "torque_rate_weight",
                  "normal_force_margin", "regular_switches", "landing_floor_clearance",
-                 "flight_block_margin", "impact_start_forces", "impact_start_cone"},
+                 "flight_block_margin", "impact_start_forces", "impact_start_cone",
+                 "cone_fraction"},
           "problem")
     regular = prob.get("regular_switches", False)
     if not isinstance(regular, bool):
@@ -363,6 +374,11 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     if start_cone > 1.0:
         raise ConfigError("problem.impact_start_cone",
                           f"expected a fraction of mu in (0, 1], got {start_cone!r}")
+    cone_fraction = _number(prob.get("cone_fraction", 1.0), "problem.cone_fraction",
+                            positive=True)
+    if cone_fraction > 1.0:
+        raise ConfigError("problem.cone_fraction",
+                          f"expected a fraction of mu in (0, 1], got {cone_fraction!r}")
     if start_forces and torque_rate_weight == 0:
         raise ConfigError("problem.impact_start_forces",
                           "needs torques as states (problem.torque_rate_weight > 0): the torque "
@@ -496,6 +512,7 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
                                     "problem.flight_block_margin", nonneg=True),
         impact_start_forces=start_forces,
         impact_start_cone=start_cone,
+        cone_fraction=cone_fraction,
         ipopt=dict(ipopt),
         parallel=parallel,
         coarse_start=coarse,

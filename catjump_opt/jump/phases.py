@@ -336,7 +336,7 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
         nrm, tan = ca.DM(pm.normal), ca.DM(pm.tangent)
         fn = ca.dot(nrm, f)
         ft = ca.dot(tan, f)
-        mu = cfg.env.mu(pm.config.surface)
+        mu = cfg.plan_mu(pm.config.surface)
         weight = cfg.robot.mass * cfg.robot.g
         # regular switches: the unilateral rows give way to the lift-off at the final point
         unilateral = "interior" if cfg.regular_switches and not last else "all"
@@ -441,7 +441,7 @@ def double_stance_constraints(pm: PhaseModel, cfg: ProblemConfig, x, u, z, p, he
                       J @ ddq + dJf(q, dq, p_view))
     fF, fR = pm.toe_forces()(q, dq, z[: n + pm.n_lambda], p_view)
     weight = cfg.robot.mass * cfg.robot.g
-    mu = cfg.env.mu("floor")
+    mu = cfg.plan_mu("floor")
     sig = [x, u, z, p]
     cone_F = ca.vertcat(mu * fF[1] - fF[0], mu * fF[1] + fF[0]) / weight
     cone_R = ca.vertcat(mu * fR[1] - fR[0], mu * fR[1] + fR[0]) / weight

@@ -215,7 +215,7 @@ def build_jump_problem(cfg: ProblemConfig, cache: JumpCache | None = None) -> Ju
         elif after.config.is_flight:
             links.append(lift_off_link(before, after, n_torque_states(cfg)))
         else:
-            links.append(impact_link(before, after, cfg.env.mu(after.config.surface),
+            links.append(impact_link(before, after, cfg.plan_mu(after.config.surface),
                                      n_torque_states(cfg), start_forces=cfg.impact_start_forces,
                                      weight=cfg.robot.mass * cfg.robot.g,
                                      start_cone=cfg.impact_start_cone))
@@ -259,7 +259,7 @@ def start_constraints(pm: PhaseModel, cfg: ProblemConfig, x0: np.ndarray,
     f = pm.toe_force()(q0, zero, ddq0, p0)
     nrm, tan = ca.DM(pm.normal), ca.DM(pm.tangent)
     fn, ft = ca.dot(nrm, f) / weight, ca.dot(tan, f) / weight
-    mu = cfg.env.mu(pm.config.surface)
+    mu = cfg.plan_mu(pm.config.surface)
     other = "F" if view.pinned == "R" else "R"
     k = POINT_NAMES.index(f"{other}_toe")
     qv = ca.SX.sym("qv", n)

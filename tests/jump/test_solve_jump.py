@@ -8,6 +8,7 @@ finite differences, and momentum balance at the impacts.
 from __future__ import annotations
 
 import csv
+import json
 import shutil
 from pathlib import Path
 
@@ -131,6 +132,26 @@ def test_catjump_check_passes_and_catches_corruption(run, tmp_path, capsys):
     assert not rep.items["equations_of_motion"].passed
     assert main(["check", str(bad)]) == 1
     assert "FAIL" in capsys.readouterr().out
+
+
+def test_check_audits_the_plans_cone_fraction(run, tmp_path):
+    """``catjump check`` tests the friction cone at the run's ``problem.cone_fraction``: the
+    same files with a tiny fraction written into solution.json must fail there (the plan's
+    toe forces are not vertical), and only there."""
+    out, _ = run
+    worst = 0.0
+    for row in csv.DictReader((out / "trajectory.csv").open()):
+        if row["knot"] == "1" and row["contact_R"] == "floor":
+            worst = max(worst, abs(float(row["f_R_x"])) / max(float(row["f_R_y"]), 1e-9))
+    assert worst > 0.05  # the push leans: a fraction of 0.01 cannot hold
+    bad = tmp_path / "narrow"
+    shutil.copytree(out, bad)
+    sol = read_json(bad / "solution.json")
+    sol["config"].setdefault("problem", {})["cone_fraction"] = 0.01
+    (bad / "solution.json").write_text(json.dumps(sol))
+    rep = check_run(bad)
+    assert not rep.items["friction_cone"].passed
+    assert all(it.passed for k, it in rep.items.items() if k != "friction_cone"), rep.format()
 
 
 def test_warm_start_after_raising_the_roof(run, tmp_path):
