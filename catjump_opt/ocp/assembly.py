@@ -72,6 +72,10 @@ CODEGEN_ENV = "CATJUMP_CODEGEN"
 #: Compiler flags; part of the cache key.  ``-O0``: -O1 evaluates only ~15 % faster and
 #: compiles 4x longer (62 s instead of 15 s for a stance phase).
 CC_FLAGS = ("-O0", "-fPIC", "-shared")
+#: Options of the per-interval derivative Functions: common subexpressions merged (the
+#: symbolic Hessian repeats many; 58k -> 41k instructions for a stance interval's Hessian,
+#: 32k -> 21k for its Jacobian, the same values bit for bit).
+SX_OPTIONS = {"cse": True}
 #: Names of the generated per-interval functions inside every library.
 _CG_NAMES = {"jac": "cj_interval_jac", "hess": "cj_interval_hess", "grad": "cj_interval_grad"}
 
@@ -149,10 +153,12 @@ def _local_derivatives(blk: IntervalBlock, obj_scale: float) -> _Local:
     hess = ca.triu(ca.hessian(sigma * cost + ca.dot(lam, g), y)[0])
     name = blk.function.name()
     return _Local(
-        grad=ca.Function(f"{name}_grad", [y, frac], [_nz(grad)], ["y", "frac"], ["grad"]),
-        jac=ca.Function(f"{name}_jac", [y, frac], [_nz(jac)], ["y", "frac"], ["jac"]),
+        grad=ca.Function(f"{name}_grad", [y, frac], [_nz(grad)], ["y", "frac"], ["grad"],
+                         SX_OPTIONS),
+        jac=ca.Function(f"{name}_jac", [y, frac], [_nz(jac)], ["y", "frac"], ["jac"],
+                        SX_OPTIONS),
         hess=ca.Function(f"{name}_hess", [y, frac, lam, sigma], [_nz(hess)],
-                         ["y", "frac", "lam", "sigma"], ["hess"]),
+                         ["y", "frac", "lam", "sigma"], ["hess"], SX_OPTIONS),
         grad_sp=grad.sparsity(), jac_sp=jac.sparsity(), hess_sp=hess.sparsity(),
     )
 

@@ -36,7 +36,7 @@ def _rows(spec, phase: str, name: str):
 
 @pytest.mark.parametrize("name", ["wall_roof_jump.toml", "wall_roof_jump_resolved.toml"])
 def test_stance_cones_use_the_fraction(name):
-    one = build_jump_problem(parse_config(_raw(name)))
+    one = build_jump_problem(parse_config(_raw(name, cone_fraction=1.0)))
     frac = build_jump_problem(parse_config(_raw(name, cone_fraction=C)))
     rng = np.random.default_rng(3)
     checked = 0
@@ -68,7 +68,7 @@ def test_stance_cones_use_the_fraction(name):
 
 def test_impact_rows_use_the_fraction():
     raw = "wall_roof_jump_tracking.toml"
-    one = build_jump_problem(parse_config(_raw(raw)))
+    one = build_jump_problem(parse_config(_raw(raw, cone_fraction=1.0)))
     frac = build_jump_problem(parse_config(_raw(raw, cone_fraction=C)))
     l1 = next(lk for lk in one.spec.links if lk.name == "impact_kick")
     lc = next(lk for lk in frac.spec.links if lk.name == "impact_kick")

@@ -53,7 +53,7 @@ def test_start_rows_match_the_redundant_kkt_dynamics(jump):
     fd = build_forward_dynamics(model, ContactMode(R="wall"))
     idx = [Q_NAMES.index(nm) for nm in pm.view.names]
     weight = cfg.robot.mass * cfg.robot.g
-    mu = cfg.env.mu("wall") * cfg.impact_start_cone
+    mu = cfg.plan_mu("wall") * cfg.impact_start_cone
     nrm, tan = np.array(surface_normal("wall")), np.array(surface_tangent("wall"))
     anchor = np.array([cfg.env.wall_x, 0.25])
     X = np.concatenate([anchor, env_values(cfg)])
