@@ -700,18 +700,21 @@ def format_report(rep: BenchReport) -> str:
     if rep.scaling:
         out += ["", "mesh refinement (<1x: started from the 1x solution; coarse: "
                 "[solver] coarse_start = k, the 1x mesh solved first, its time and iterations "
-                "included in whole[s] and +coarse)",
+                "included in whole[s], cpu[s] and +coarse; cpu: process CPU time, less "
+                "sensitive to other load)",
                 f"  {'mesh':<9}{'intervals':>10}{'variables':>10}{'iter':>6}{'+coarse':>8}"
                 f"{'solve[s]':>10}{'ms/iter':>9}{'time/1x':>9}{'whole[s]':>10}{'whole/1x':>9}"
-                f"{'objective':>12}  status"]
+                f"{'cpu[s]':>9}{'cpu/1x':>8}{'objective':>12}  status"]
         t1 = rep.scaling[0].solve_time_s
         w1 = rep.scaling[0].total_time_s
+        c1 = rep.scaling[0].cpu_time_s
         for s in rep.scaling:
             out.append(f"  {s.label:<9}{s.n_intervals:>10}{s.n_var:>10}{s.iterations:>6}"
                        f"{s.coarse_iterations:>8}"
                        f"{s.solve_time_s:>10.3f}{s.per_iteration_ms:>9.2f}"
                        f"{s.solve_time_s / max(t1, 1e-12):>9.2f}{s.total_time_s:>10.3f}"
-                       f"{s.total_time_s / max(w1, 1e-12):>9.2f}{s.objective:>12.6g}  "
+                       f"{s.total_time_s / max(w1, 1e-12):>9.2f}{s.cpu_time_s:>9.2f}"
+                       f"{s.cpu_time_s / max(c1, 1e-12):>8.2f}{s.objective:>12.6g}  "
                        f"{s.status}")
     if rep.codegen_compare:
         out += ["", "codegen: cold start with SX (virtual machine) and compiled C derivatives",
