@@ -281,6 +281,7 @@ class Simulator:
         tol = self.integrator.tol if self.integrator.adaptive else math.inf
         err_cap = opts.batch  # batch length cap, short right after a period above ``tol``
         err_wait = err_backoff = 0  # single steps before the next batch (repeated cuts at 0)
+        late_cap = LATE_CAP_MIN  # batch cap once the controller's horizon has passed
         while t < tf - span_eps:
             law = None
             entry = False  # a batch from the first period of a mode segment
@@ -324,6 +325,9 @@ class Simulator:
                 horizon = controller.batch_horizon()
                 if t < horizon < math.inf:
                     n_avail = min(n_avail, math.ceil((horizon - t) / h_b - 1e-9) + 1)
+                elif horizon <= t:  # the expected event is late: short batches, doubling
+                    n_avail = min(n_avail, late_cap)
+                    late_cap = min(2 * late_cap, opts.batch)
             n_avail = min(n_avail, err_cap) if err_wait == 0 else 0
             if n_avail >= 2:
                 # K periods are integrated, the first n_use are candidates (the rest, past the
@@ -370,12 +374,16 @@ class Simulator:
                 n_calls += 1
                 if k_ok < n_use:
                     no_batch_at = times[k_ok]  # handle that period by the single-step path
-                    if computed and (k_ok > 0 or entry) and schedule.kind == "continuous":
+                    if computed and schedule.kind == "continuous":
                         # ... with the batch's values for it (the same law, input and step)
                         pending = (times[k_ok], U[k_ok].copy(), D[:, k_ok].copy(),
                                    Z[k_ok, :nx].copy(), G0[k_ok].copy(), G1[k_ok].copy(), h_b)
                         if k_ok == k_err:  # its step is redone: only the input is kept
                             pending = pending[:3] + (None, None, None, h_b)
+                        if k_ok == 0 and not entry and isinstance(controller,
+                                                                  SwitchedController):
+                            # the law evaluation the single path takes over, reported
+                            controller.record_batch(np.array(times[:1]), x[None, :].copy())
                 if k_ok > 0:
                     armed, g_prev = armed_b, g_prev_b
                     fresh = False
@@ -529,6 +537,8 @@ class Simulator:
                     law_called = not isinstance(controller, SwitchedController)
                 g_prev = None
                 armed = None  # set from the first step's start values
+                no_batch_at = math.nan  # that period is done: the new segment may batch
+                late_cap = LATE_CAP_MIN
                 continue
             if rt.python_project:
                 x1 = self._project(rt, x1, t_next)
@@ -680,6 +690,9 @@ def _batch_law(controller) -> tuple[CompiledController, float] | None:
     return controller.compiled_law()
 
 
+#: Longest batch once the controller's expected event time (``batch_horizon``) has passed;
+#: doubled per batch up to ``RunOptions.batch`` (a late event is usually near).
+LATE_CAP_MIN = 8
 #: Batch lengths above this are multiples of it.
 BATCH_GRAIN = 4
 #: Longest batch right after one cut at a period above the error tolerance (then x4 per
