@@ -97,6 +97,10 @@ class CompiledController:
         u = fn.call([t, ca.reshape(x, fn.size_in(1))])[0]
         self.dense = ca.Function(f"{fn.name()}_dense", [t, x], [ca.densify(ca.vec(u))])
         self._fast = FastCall(self.dense)
+        #: the Function a batch evaluates: ``fn`` itself (one call level less per period) when
+        #: its ``x`` is a column and its first output a dense column, else ``dense``
+        self.batch_fn = fn if (fn.size2_in(1) == 1 and fn.size2_out(0) == 1
+                               and fn.nnz_out(0) == fn.numel_out(0)) else self.dense
 
     def __call__(self, t: float, x: np.ndarray, mode: str) -> np.ndarray:
         return self._fast(t, x)[0]

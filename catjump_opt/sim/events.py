@@ -130,6 +130,8 @@ def scan_batch(Z: np.ndarray, G0: np.ndarray, G1: np.ndarray, g_prev: np.ndarray
     same arming rule as the single-step path.
     """
     n = Z.shape[0]
+    if G0.shape[1] and _all_quiet(Z, G0, G1, max_state_norm) and (directions < 0).all():
+        return n  # the common case, in three reductions (see the row test below)
     sq = np.einsum("ij,ij->i", Z[:, :-1], Z[:, :-1])
     bad = ~(sq <= max_state_norm**2)
     if G0.shape[1] and (directions < 0).all():
@@ -153,6 +155,16 @@ def scan_batch(Z: np.ndarray, G0: np.ndarray, G1: np.ndarray, g_prev: np.ndarray
                     return k
         return n
     return _scan_rows(Z, G0, G1, g_prev, armed, directions, max_state_norm, tol)
+
+
+def _all_quiet(Z: np.ndarray, G0: np.ndarray, G1: np.ndarray, max_state_norm: float) -> bool:
+    """Whether every guard is positive at both ends of every period and the sum of the
+    squared states is at most ``max_state_norm**2`` (which bounds each row's norm; ``NaN``
+    anywhere gives ``False``): then no closing guard can fire and no state is bad."""
+    if not (G0.min() > 0.0 and G1.min() > 0.0):
+        return False
+    X = Z[:, :-1]
+    return bool(np.einsum("ij,ij->", X, X) <= max_state_norm**2)
 
 
 def _scan_rows(Z: np.ndarray, G0: np.ndarray, G1: np.ndarray, g_prev: np.ndarray,

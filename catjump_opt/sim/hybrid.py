@@ -282,6 +282,7 @@ class Simulator:
         err_cap = opts.batch  # batch length cap, short right after a period above ``tol``
         err_wait = err_backoff = 0  # single steps before the next batch (repeated cuts at 0)
         late_cap = LATE_CAP_MIN  # batch cap once the controller's horizon has passed
+        zero_blocks: dict[int, np.ndarray] = {}  # no-disturbance input blocks (nu, K)
         while t < tf - span_eps:
             law = None
             entry = False  # a batch from the first period of a mode segment
@@ -340,9 +341,13 @@ class Simulator:
                     d_at = [t + k * period for k in range(n_use)]
                 else:
                     d_at = times[:n_use]
-                D = np.zeros((nu, K))
                 if disturbed:
+                    D = np.zeros((nu, K))
                     D[:, :n_use] = np.array([disturbance(tk) for tk in d_at]).T
+                else:  # read only (FastCall copies its inputs)
+                    D = zero_blocks.get(K)
+                    if D is None:
+                        D = zero_blocks[K] = np.zeros((nu, K), order="F")
                 ng = rt.stepper.n_guards
                 try:
                     Z, U, G0, G1, *E = rt.stepper.batch(batch_law_function(fn), K)(
@@ -359,7 +364,8 @@ class Simulator:
                         k_ok = scan_batch(Z, G0, G1, g_prev_b, armed_b, rt.directions,
                                           opts.max_state_norm, opts.guard_zero_tol)
                     # periods above the error tolerance are redone (sub-divided) one by one
-                    k_err = _first_above(E[0][:n_use], tol) if E else n_use
+                    k_err = n_use if not E or E[0][:n_use].max() <= tol else \
+                        _first_above(E[0][:n_use], tol)
                     k_ok = min(k_ok, k_err)
                     # errors above tol come in short runs (after the start, events): the
                     # batches after one are short and lengthen while none is met
@@ -677,10 +683,7 @@ def batch_law_function(law: CompiledController) -> ca.Function:
     """The Function a batch evaluates for ``law``: its own (one call level less per period)
     when its input ``x`` is a column and its first output a dense column, else
     ``law.dense``."""
-    fn = law.fn
-    if fn.size2_in(1) == 1 and fn.size2_out(0) == 1 and fn.nnz_out(0) == fn.numel_out(0):
-        return fn
-    return law.dense
+    return law.batch_fn
 
 
 def _batch_law(controller) -> tuple[CompiledController, float] | None:

@@ -39,3 +39,27 @@ def test_fast_scan_equals_full_scan_for_closing_guards():
         assert a == b, (Z, G0, G1, g_prev, armed)
         hits += a < n
     assert 500 < hits < 2900  # both outcomes are exercised
+
+
+def test_quiet_batch_shortcut_still_rejects_bad_states():
+    # every guard positive at both ends: the three-reduction shortcut; a non-finite or too
+    # large state must still stop the batch at its row (the row test decides)
+    rng = np.random.default_rng(7)
+    n, k = 20, 3
+    G0, G1 = rng.random((n, k)) + 0.1, rng.random((n, k)) + 0.1
+    d, armed, g_prev = -np.ones(k, dtype=int), np.ones(k, dtype=bool), np.ones(k)
+    Z = rng.normal(size=(n, 6))
+    assert scan_batch(Z, G0, G1, g_prev, armed, d, 1e8, TOL) == n
+    for row, bad in ((7, np.nan), (3, np.inf), (11, 2e8)):
+        Zb = Z.copy()
+        Zb[row, 2] = bad
+        assert scan_batch(Zb, G0, G1, g_prev, armed, d, 1e8, TOL) == row
+    # many rows each below the bound but together above it: the shortcut declines and the
+    # row test accepts them all
+    Zs = np.full((n, 6), 0.0)
+    Zs[:, 0] = 0.9e8
+    assert scan_batch(Zs, G0, G1, g_prev, armed, d, 1e8, TOL) == n
+    # the time column (last) is not part of the state norm
+    Zt = Z.copy()
+    Zt[:, -1] = 1e9
+    assert scan_batch(Zt, G0, G1, g_prev, armed, d, 1e8, TOL) == n

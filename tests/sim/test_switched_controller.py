@@ -142,3 +142,55 @@ def test_compiled_controller_batches_continuous_schedule():
     assert runs[0].events
     _same(runs[100], runs[0])
     assert runs[100].n_calls < runs[0].n_calls / 10
+
+
+class LateHorizon(Switched):
+    """:class:`Switched` announcing each segment's next event ``HORIZON`` s after its start,
+    well before the real one: the batches run past the expected time."""
+
+    HORIZON = 0.02
+
+    def batch_horizon(self):
+        return self.t0 + self.HORIZON
+
+
+def test_batches_after_a_passed_horizon_are_short_and_doubling_and_exact():
+    from catjump_opt.sim import hybrid
+
+    sim = Simulator(_system(), IntegratorOptions(method="rk4"))
+    x0 = np.array([0.0, 0.0])
+    schedule = ControlSchedule.continuous(2e-3)
+    py = PythonPhaseLaw()
+    ref = sim.run(x0, "low", (0.0, 3.0), py, schedule, options=RunOptions(max_step=2e-3))
+    c = LateHorizon()
+    lengths: list[tuple[float, int]] = []  # (start time, periods) of every batch call
+    for m in ("low", "high"):
+        sim.runtime(m).stepper.batch = _spy_of(sim, m, c, lengths)
+    res = sim.run(x0, "low", (0.0, 3.0), c, schedule, options=RunOptions(max_step=2e-3,
+                                                                          batch=100))
+    _same(res, ref)
+    np.testing.assert_allclose(c.calls, py.calls, rtol=0, atol=1e-13)
+    assert len(ref.events) >= 4 and res.n_calls < ref.n_calls / 2
+    # per segment: the first batch ends at the horizon; after it lengths 8, 16, 32, ...
+    # (``_batch_size`` rounds up to a power of two <= 4 or a multiple of 4)
+    seg_starts = [0.0] + [e.t for e in res.events]
+    for t_seg, t_next in zip(seg_starts, seg_starts[1:] + [3.0], strict=True):
+        late = [n for t, n in lengths if t_seg + LateHorizon.HORIZON < t - 1e-12 < t_next]
+        assert late, "every segment outlasts its horizon here"
+        caps = [8 * 2**i for i in range(len(late))]  # LATE_CAP_MIN = 8, doubling
+        assert all(n <= cap for n, cap in zip(late, caps, strict=True)), (late, caps)
+    assert hybrid.LATE_CAP_MIN == 8
+
+
+def _spy_of(sim, mode, c, lengths):
+    """``Stepper.batch`` of ``mode`` wrapped to log ``(start time, length)`` of each call."""
+    batch = sim.runtime(mode).stepper.batch
+
+    def spy(law, n):
+        fn = batch(law, n)
+
+        def call(z, h, d):
+            lengths.append((float(z[-1]) + c.t0, n))
+            return fn(z, h, d)
+        return call
+    return spy
