@@ -23,6 +23,8 @@ and the later one may be missed if its guard is already past zero after the firs
 
 from __future__ import annotations
 
+import bisect
+import itertools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -666,11 +668,9 @@ class Simulator:
 
 def _step_times(t: float, h: float, n: int, limit: float) -> list[float]:
     """``[t, t + h, (t + h) + h, ...]``: at most ``n`` steps, none past ``limit`` [s]; the same
-    sequential sums as single steps ``t += h`` (``numpy.cumsum`` adds in order)."""
-    times = np.full(n + 1, h)
-    times[0] = t
-    times = np.cumsum(times)
-    return times[: int(np.searchsorted(times, limit, side="right"))].tolist()
+    sequential sums as single steps ``t += h`` (``itertools.accumulate`` adds in order)."""
+    times = list(itertools.accumulate(itertools.repeat(h, n), initial=t))
+    return times[: bisect.bisect_right(times, limit)]
 
 
 def _first_above(E: np.ndarray, tol: float) -> int:
