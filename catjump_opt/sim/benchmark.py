@@ -1,12 +1,20 @@
-"""Speed of the robot simulation with a PD controller in the loop (ZOH).
+"""Speed of the robot simulation with a controller in the loop.
 
-The scenario: double stance on the floor in a crouched posture, static (least-squares)
-torques plus a joint PD toward a posture offset by 0.1 rad, ``duration`` seconds at
-``rate_hz`` ZOH.  The figure of merit is simulated seconds per wall-clock second.
+:func:`robot_speed_benchmark`: double stance on the floor in a crouched posture, static
+(least-squares) torques plus a joint PD toward a posture offset by 0.1 rad, ``duration``
+seconds at ``rate_hz`` ZOH.  The figure of merit is simulated seconds per wall-clock second.
+
+:func:`tracking_speed`: the tracking run of ``catjump track`` (a solved run folder, its
+TVLQR or open-loop controller, the nominal plant), built once and timed over repeated
+in-process runs (CPU time, best and median), the figure issue 5 asks for; a single run (what
+``catjump track`` prints) varies by 2x on a shared machine.  ``python -m
+catjump_opt.sim.benchmark RUN_DIR [--start-phase P] [--controller C] [--runs N]`` prints it.
 """
 
 from __future__ import annotations
 
+import argparse
+import statistics
 import time
 from dataclasses import dataclass
 
@@ -133,3 +141,104 @@ def robot_speed_benchmark(duration: float = 1.0, rate_hz: float = 1000.0,
     return SpeedReport(method, jit, compiled, duration, res.wall_time, build,
                        res.realtime_factor, cpu, duration / max(cpu, 1e-12),
                        res.n_steps, len(res.events), drift)
+
+
+@dataclass(frozen=True)
+class TrackingSpeed:
+    """Outcome of :func:`tracking_speed`.
+
+    Attributes
+    ----------
+    simulated : float
+        Simulated time of one run [s].
+    cpu_times : tuple of float
+        CPU time of each timed run [s] (``time.process_time``), in order.
+    n_periods : int
+        Accepted steps (control periods) of a run.
+    n_calls : int
+        Simulator calls (batches and single steps) of a run.
+    n_events : int
+        Events of a run.
+    build_time : float
+        Building, compiling and the first (warm) runs [s], not in the figures.
+    """
+
+    simulated: float
+    cpu_times: tuple
+    n_periods: int
+    n_calls: int
+    n_events: int
+    build_time: float
+
+    @property
+    def best(self) -> float:
+        """Best CPU-time realtime factor (simulated over the shortest CPU time)."""
+        return self.simulated / min(self.cpu_times)
+
+    @property
+    def median(self) -> float:
+        """Median CPU-time realtime factor (simulated over the median CPU time)."""
+        return self.simulated / statistics.median(self.cpu_times)
+
+
+def tracking_speed(run_dir, start_phase: str | None = None, controller: str = "tvlqr",
+                   runs: int = 20, settings=None) -> TrackingSpeed:
+    """Time ``runs`` nominal tracking runs of ``run_dir`` in this process (see module
+    docstring); ``settings`` (a ``track.runner.RunSettings``) defaults to JIT on, as
+    ``catjump track`` runs.  Each run has a fresh controller object and the run options of
+    ``track.runner.run_tracking``."""
+    from catjump_opt.errors import ConfigError
+    from catjump_opt.track.plant import PlantSpec
+    from catjump_opt.track.runner import (
+        RunSettings,
+        make_controller,
+        make_simulator,
+        run_tracking,
+    )
+    from catjump_opt.track.session import TrackSession
+
+    if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
+        raise ConfigError("runs", f"must be an integer >= 1, got {runs!r}")
+    build0 = time.perf_counter()
+    session = TrackSession.load(run_dir, settings=settings or RunSettings(jit=True),
+                                start_phase=start_phase)
+    st, ref, plant = session.settings, session.reference, PlantSpec()
+    hy, sim = make_simulator(ref, plant, st)
+    laws = session.laws(controller)
+    run_tracking(ref, controller, plant, session.policy, st, (hy, sim), laws=laws)
+    build = time.perf_counter() - build0
+    options = RunOptions(max_step=st.step, batch=st.batch)
+    schedule = ControlSchedule.continuous(st.control_dt)
+    cpu, res = [], None
+    for _ in range(runs):
+        ctrl = make_controller(ref, controller, plant, session.policy, st, laws)
+        dist = plant.disturbance_signal(ref.t_end + 1.0)
+        c0 = time.process_time()
+        res = sim.run(ref.x0, ref.phases[0].label, (0.0, ref.t_end), ctrl, schedule, dist,
+                      options=options)
+        cpu.append(time.process_time() - c0)
+    return TrackingSpeed(float(res.t[-1] - res.t[0]), tuple(cpu), res.n_steps, res.n_calls,
+                         len(res.events), build)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m catjump_opt.sim.benchmark RUN_DIR ...``: print :func:`tracking_speed`."""
+    ap = argparse.ArgumentParser(prog="python -m catjump_opt.sim.benchmark",
+                                 description="CPU-time realtime factor of repeated tracking "
+                                 "runs (best and median)")
+    ap.add_argument("run_dir")
+    ap.add_argument("--start-phase", default=None)
+    ap.add_argument("--controller", default="tvlqr", choices=("tvlqr", "open-loop"))
+    ap.add_argument("--runs", type=int, default=20)
+    a = ap.parse_args(argv)
+    r = tracking_speed(a.run_dir, a.start_phase, a.controller, a.runs)
+    print(f"{a.run_dir} from {a.start_phase or 'the start'}, {a.controller}: simulated "
+          f"{r.simulated:.4f} s, {r.n_periods} periods, {r.n_events} events, {r.n_calls} "
+          f"simulator calls; CPU-time realtime factor best x{r.best:.1f}, median "
+          f"x{r.median:.1f} over {len(r.cpu_times)} runs (build {r.build_time:.1f} s, "
+          "not counted)")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

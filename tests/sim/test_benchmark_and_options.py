@@ -78,3 +78,28 @@ def test_model_kkt_path_gives_the_same_touchdown():
         build_robot_hybrid(params, dynamics="explicit")
     with pytest.raises(ConfigError, match="sim.n_projection_iter"):
         build_robot_hybrid(params, n_projection_iter=-1)
+
+
+def test_tracking_speed_times_repeated_runs_of_the_same_jump(tmp_path):
+    import statistics
+
+    from catjump_opt.sim.benchmark import main, tracking_speed
+    from catjump_opt.track.reference import load_reference
+    from catjump_opt.track.runner import RunSettings
+    from catjump_opt.track.synthetic import write_synthetic_run
+
+    run = write_synthetic_run(tmp_path / "run")
+    r = tracking_speed(run, runs=3, settings=RunSettings(jit=False))
+    t_end = load_reference(run, 1e-3).t_end
+    assert math.isclose(r.simulated, t_end, rel_tol=0, abs_tol=1e-12)  # every run reached it
+    assert len(r.cpu_times) == 3 and min(r.cpu_times) > 0
+    assert r.best == r.simulated / min(r.cpu_times)
+    assert r.median == r.simulated / statistics.median(r.cpu_times)
+    assert r.n_events >= 1  # the roof touchdown
+    assert r.n_periods >= math.floor(t_end / 1e-3)  # 1 ms periods (+ the events' pieces)
+    assert r.n_calls < r.n_periods / 3  # batched
+    for bad in (0, 2.5, True):
+        with pytest.raises(ConfigError, match="runs"):
+            tracking_speed(run, runs=bad)
+    with pytest.raises(ConfigError, match="runs"):
+        main([str(run), "--runs", "0"])
