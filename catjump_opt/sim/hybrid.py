@@ -23,6 +23,8 @@ and the later one may be missed if its guard is already past zero after the firs
 
 from __future__ import annotations
 
+import bisect
+import itertools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -281,6 +283,8 @@ class Simulator:
         tol = self.integrator.tol if self.integrator.adaptive else math.inf
         err_cap = opts.batch  # batch length cap, short right after a period above ``tol``
         err_wait = err_backoff = 0  # single steps before the next batch (repeated cuts at 0)
+        late_cap = LATE_CAP_MIN  # batch cap once the controller's horizon has passed
+        zero_blocks: dict[int, np.ndarray] = {}  # no-disturbance input blocks (nu, K)
         while t < tf - span_eps:
             law = None
             entry = False  # a batch from the first period of a mode segment
@@ -324,6 +328,9 @@ class Simulator:
                 horizon = controller.batch_horizon()
                 if t < horizon < math.inf:
                     n_avail = min(n_avail, math.ceil((horizon - t) / h_b - 1e-9) + 1)
+                elif horizon <= t:  # the expected event is late: short batches, doubling
+                    n_avail = min(n_avail, late_cap)
+                    late_cap = min(2 * late_cap, opts.batch)
             n_avail = min(n_avail, err_cap) if err_wait == 0 else 0
             if n_avail >= 2:
                 # K periods are integrated, the first n_use are candidates (the rest, past the
@@ -336,9 +343,13 @@ class Simulator:
                     d_at = [t + k * period for k in range(n_use)]
                 else:
                     d_at = times[:n_use]
-                D = np.zeros((nu, K))
                 if disturbed:
+                    D = np.zeros((nu, K))
                     D[:, :n_use] = np.array([disturbance(tk) for tk in d_at]).T
+                else:  # read only (FastCall copies its inputs)
+                    D = zero_blocks.get(K)
+                    if D is None:
+                        D = zero_blocks[K] = np.zeros((nu, K), order="F")
                 ng = rt.stepper.n_guards
                 try:
                     Z, U, G0, G1, *E = rt.stepper.batch(batch_law_function(fn), K)(
@@ -355,7 +366,8 @@ class Simulator:
                         k_ok = scan_batch(Z, G0, G1, g_prev_b, armed_b, rt.directions,
                                           opts.max_state_norm, opts.guard_zero_tol)
                     # periods above the error tolerance are redone (sub-divided) one by one
-                    k_err = _first_above(E[0][:n_use], tol) if E else n_use
+                    k_err = n_use if not E or E[0][:n_use].max() <= tol else \
+                        _first_above(E[0][:n_use], tol)
                     k_ok = min(k_ok, k_err)
                     # errors above tol come in short runs (after the start, events): the
                     # batches after one are short and lengthen while none is met
@@ -370,12 +382,16 @@ class Simulator:
                 n_calls += 1
                 if k_ok < n_use:
                     no_batch_at = times[k_ok]  # handle that period by the single-step path
-                    if computed and (k_ok > 0 or entry) and schedule.kind == "continuous":
+                    if computed and schedule.kind == "continuous":
                         # ... with the batch's values for it (the same law, input and step)
                         pending = (times[k_ok], U[k_ok].copy(), D[:, k_ok].copy(),
                                    Z[k_ok, :nx].copy(), G0[k_ok].copy(), G1[k_ok].copy(), h_b)
                         if k_ok == k_err:  # its step is redone: only the input is kept
                             pending = pending[:3] + (None, None, None, h_b)
+                        if k_ok == 0 and not entry and isinstance(controller,
+                                                                  SwitchedController):
+                            # the law evaluation the single path takes over, reported
+                            controller.record_batch(np.array(times[:1]), x[None, :].copy())
                 if k_ok > 0:
                     armed, g_prev = armed_b, g_prev_b
                     fresh = False
@@ -529,6 +545,8 @@ class Simulator:
                     law_called = not isinstance(controller, SwitchedController)
                 g_prev = None
                 armed = None  # set from the first step's start values
+                no_batch_at = math.nan  # that period is done: the new segment may batch
+                late_cap = LATE_CAP_MIN
                 continue
             if rt.python_project:
                 x1 = self._project(rt, x1, t_next)
@@ -650,11 +668,9 @@ class Simulator:
 
 def _step_times(t: float, h: float, n: int, limit: float) -> list[float]:
     """``[t, t + h, (t + h) + h, ...]``: at most ``n`` steps, none past ``limit`` [s]; the same
-    sequential sums as single steps ``t += h`` (``numpy.cumsum`` adds in order)."""
-    times = np.full(n + 1, h)
-    times[0] = t
-    times = np.cumsum(times)
-    return times[: int(np.searchsorted(times, limit, side="right"))].tolist()
+    sequential sums as single steps ``t += h`` (``itertools.accumulate`` adds in order)."""
+    times = list(itertools.accumulate(itertools.repeat(h, n), initial=t))
+    return times[: bisect.bisect_right(times, limit)]
 
 
 def _first_above(E: np.ndarray, tol: float) -> int:
@@ -667,10 +683,7 @@ def batch_law_function(law: CompiledController) -> ca.Function:
     """The Function a batch evaluates for ``law``: its own (one call level less per period)
     when its input ``x`` is a column and its first output a dense column, else
     ``law.dense``."""
-    fn = law.fn
-    if fn.size2_in(1) == 1 and fn.size2_out(0) == 1 and fn.nnz_out(0) == fn.numel_out(0):
-        return fn
-    return law.dense
+    return law.batch_fn
 
 
 def _batch_law(controller) -> tuple[CompiledController, float] | None:
@@ -680,6 +693,9 @@ def _batch_law(controller) -> tuple[CompiledController, float] | None:
     return controller.compiled_law()
 
 
+#: Longest batch once the controller's expected event time (``batch_horizon``) has passed;
+#: doubled per batch up to ``RunOptions.batch`` (a late event is usually near).
+LATE_CAP_MIN = 8
 #: Batch lengths above this are multiples of it.
 BATCH_GRAIN = 4
 #: Longest batch right after one cut at a period above the error tolerance (then x4 per
