@@ -101,8 +101,8 @@ def tv_riccati(A: np.ndarray, B: np.ndarray, h: np.ndarray, Q: np.ndarray, R: np
         Continuous-time linearisation at the grid points ``0..N-1``.
     h : (N-1,)
         Grid steps [s].
-    Q : (n, n), R : (m, m)
-        Stage weights (per second).
+    Q : (n, n) or (N, n, n), R : (m, m)
+        Stage weights (per second); a stack gives one ``Q`` per grid point.
     P_end : (n, n)
         Cost-to-go at the last grid point.
 
@@ -120,7 +120,8 @@ def tv_riccati(A: np.ndarray, B: np.ndarray, h: np.ndarray, Q: np.ndarray, R: np
     P[-1] = P_end
     for k in range(N - 2, -1, -1):
         Ad, Bd = zoh_discretise(A[k], B[k], float(h[k]))
-        P[k], K[k] = riccati_step(P[k + 1], Ad, Bd, Q * h[k], R * h[k])
+        Qk = Q[k] if Q.ndim == 3 else Q
+        P[k], K[k] = riccati_step(P[k + 1], Ad, Bd, Qk * h[k], R * h[k])
     if N >= 2:
         K[-1] = K[-2]
     return P, K
@@ -145,6 +146,10 @@ class TVLQRWeights:
         Terminal weights.
     landing_weight : float
         Weight [1/m²] on the pre-impact position of the landing toe (last impact).
+    swing_toe_weight : float
+        Stage weight [1/(s·m²)] on the position of the free (swing) toe in a stance:
+        ``Q_k = Q + w J_kᵀ J_k`` on the positions, ``J_k`` the toe's Jacobian at the reference
+        (keeps the swing toe on its path, e.g. clear of the wall and the floor in the landing).
     """
 
     q_pos: float = 100.0
@@ -153,9 +158,10 @@ class TVLQRWeights:
     qf_pos: float = 100.0
     qf_vel: float = 1.0
     landing_weight: float = 0.0
+    swing_toe_weight: float = 0.0
 
     def __post_init__(self) -> None:
-        for k in ("q_pos", "q_vel", "qf_pos", "qf_vel", "landing_weight"):
+        for k in ("q_pos", "q_vel", "qf_pos", "qf_vel", "landing_weight", "swing_toe_weight"):
             v = getattr(self, k)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 raise ConfigError(f"tvlqr.{k}", f"must be a finite number >= 0, got {v!r}")
@@ -277,6 +283,29 @@ def landing_toe_jacobian(flight, chain: str) -> np.ndarray:
     return np.array(ca.Function("dtoe", [x], [ca.jacobian(toe, x)])(flight.x[-1]))
 
 
+def swing_toe_jacobians(stance) -> np.ndarray:
+    """``d toe / d q_v`` (N, 2, n) of the free toe of a single stance along its reference."""
+    view = stance.view
+    other = "R" if view.pinned == "F" else "F"
+    o = CHAIN_OFFSET[other]
+    qv = ca.SX.sym("q", view.n)
+    toe = view.to_redundant(qv, ca.DM(stance.anchor))[o: o + 2]
+    jac = ca.Function("dswing", [qv], [ca.jacobian(toe, qv)])
+    return np.array([np.array(jac(x[: view.n])) for x in stance.x])
+
+
+def stage_weights(ph, weights: TVLQRWeights) -> np.ndarray:
+    """``Q`` (2n, 2n) of a phase, or (N, 2n, 2n) with the swing-toe term of a stance."""
+    Q = weights.Q(ph.n)
+    if ph.is_flight or weights.swing_toe_weight == 0.0:
+        return Q
+    n = ph.n
+    J = swing_toe_jacobians(ph)
+    Qs = np.repeat(Q[None], ph.n_grid, axis=0)
+    Qs[:, :n, :n] += weights.swing_toe_weight * np.einsum("kij,kil->kjl", J, J)
+    return Qs
+
+
 @dataclass(frozen=True)
 class PhaseGains:
     """TVLQR result of one phase on its reference grid.
@@ -342,7 +371,7 @@ def design_tvlqr(reference, weights: TVLQRWeights | None = None) -> TVLQRPolicy:
                 Jt = landing_toe_jacobian(ph, phases[i + 1].view.pinned)
                 P_end = P_end + weights.landing_weight * Jt.T @ Jt
             out[i + 1] = PhaseGains(out[i + 1].name, out[i + 1].K, out[i + 1].P, Phi)
-        P, K = tv_riccati(A, B, np.diff(ph.s), weights.Q(n), weights.R(), P_end)
+        P, K = tv_riccati(A, B, np.diff(ph.s), stage_weights(ph, weights), weights.R(), P_end)
         out[i] = PhaseGains(ph.name, K, P, None)
         P_next = P[0]
     return TVLQRPolicy(tuple(out), weights)

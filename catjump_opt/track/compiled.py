@@ -35,13 +35,13 @@ import casadi as ca
 import numpy as np
 
 from catjump_opt.control.tvlqr import TVLQRPolicy
-from catjump_opt.model.contact import surface_normal
+from catjump_opt.model.contact import surface_normal, surface_tangent
 from catjump_opt.model.coordinates import redundant_to_minimal
 from catjump_opt.sim.control import CompiledController, SwitchedController
 from catjump_opt.sim.fast_dynamics import chol, chol_solve
 from catjump_opt.sim.hybrid import batch_law_function, batch_lengths
 from catjump_opt.sim.integrators import FastCall
-from catjump_opt.track.controller import SensorNoise, TrackerOptions
+from catjump_opt.track.controller import CONE_TOL, SensorNoise, TrackerOptions
 from catjump_opt.track.reference import PhaseReference, Reference, view_indices
 
 #: Padded length of the logged state error (the minimal view has 2 x 9 states).
@@ -111,10 +111,11 @@ def view_state_sx(ph: PhaseReference, x: ca.SX) -> tuple[ca.SX, ca.SX]:
     return ca.vertcat(qm, ca.jtimes(qm, q, dq)), ca.SX(0, 1)
 
 
-def normal_force_sx(ph: PhaseReference, xv: ca.SX, p: ca.SX) -> tuple[ca.SX, ca.SX]:
-    """``(f0, b)``: predicted normal force ``f0 + b . tau`` [N] on the pinned toe (nominal model).
+def contact_force_sx(ph: PhaseReference, xv: ca.SX, p: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """``(f0 (2), Bf (2 x 6))``: predicted contact force ``f0 + Bf tau`` [N] on the pinned toe
+    (normal and tangential rows, nominal model).
 
-    The formula of :class:`~catjump_opt.track.controller.NormalForce`
+    The formula of :class:`~catjump_opt.track.controller.ContactForce`
     (``f = m (a_com + g e_y)``, ``ddq_v = M^-1 (B tau + h)``) with a symbolic Cholesky solve.
     """
     view = ph.view
@@ -126,16 +127,94 @@ def normal_force_sx(ph: PhaseReference, xv: ca.SX, p: ca.SX) -> tuple[ca.SX, ca.
     h = view.friction(ph.mode)(q, dq, p) - view.Cdq(q, dq, p) - view.G(q, p)
     M = view.M(q, p)
     sol = chol_solve(chol(M), ca.horzcat(h, view.B(q, p)))
-    normal = ca.DM(np.array(surface_normal(ph.mode.contacts[0][1]), dtype=float))
+    surface = ph.mode.contacts[0][1]
+    frame = ca.DM(np.array([surface_normal(surface), surface_tangent(surface)], dtype=float))
     mass = view.params.mass
-    nJ = mass * ca.mtimes(normal.T, Jc)
+    nJ = mass * ca.mtimes(frame, Jc)
     g = ca.DM([0.0, view.params.g])
-    f0 = ca.mtimes(nJ, sol[:, 0]) + mass * ca.mtimes(normal.T, bias + g)
-    return f0, ca.mtimes(nJ, sol[:, 1:]).T
+    f0 = ca.mtimes(nJ, sol[:, 0]) + mass * ca.mtimes(frame, bias + g)
+    return f0, ca.mtimes(nJ, sol[:, 1:])
+
+
+def normal_force_sx(ph: PhaseReference, xv: ca.SX, p: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """``(f0, b)``: the normal row of :func:`contact_force_sx`, ``f0 + b . tau`` [N]."""
+    f0, Bf = contact_force_sx(ph, xv, p)
+    return f0[0], Bf[0, :].T
+
+
+def _inside_sx(fn: ca.SX, ft: ca.SX, f_min: float, mu: float | None, tol: float) -> ca.SX:
+    ok = fn >= f_min - tol
+    return ok if mu is None else ca.logic_and(ok, ca.fabs(ft) <= mu * fn + tol)
+
+
+def cone_correction_sx(f: ca.SX, Bf: ca.SX, f_min: float, mu: float | None
+                       ) -> tuple[ca.SX, ca.SX]:
+    """``(du (6), active)``: :func:`~catjump_opt.track.controller.cone_correction` in SX
+    (the same candidates in the same order, chosen by ``if_else``; ``du = 0`` when inside)."""
+    G = ca.mtimes(Bf, Bf.T)
+    tol = CONE_TOL * (1.0 + abs(f_min))
+    fn, ft = f[0], f[1]
+    inside = _inside_sx(fn, ft, f_min, mu, tol)
+    best, w_best, found = ca.SX(math.inf), ca.SX.zeros(2), ca.SX(0)
+    lines = [((1.0, 0.0), f_min)]
+    if mu is not None:
+        lines += [((mu, -1.0), 0.0), ((mu, 1.0), 0.0)]
+    cands = []
+    for c, e in lines:
+        c = ca.DM(c)
+        cGc = ca.mtimes([c.T, G, c])
+        lam = (e - ca.dot(c, f)) / ca.if_else(cGc > 0, cGc, 1.0)
+        y = f + lam * ca.mtimes(G, c)
+        ok = ca.logic_and(cGc > 0, _inside_sx(y[0], y[1], f_min, mu, tol))
+        cands.append((ok, lam * lam * cGc, lam * c))
+    if mu is not None:
+        det = G[0, 0] * G[1, 1] - G[0, 1] * G[1, 0]
+        Gi = ca.vertcat(ca.horzcat(G[1, 1], -G[0, 1]), ca.horzcat(-G[1, 0], G[0, 0])) \
+            / ca.if_else(det > 0, det, 1.0)
+        for sgn in (1.0, -1.0):
+            d = ca.vertcat(f_min, sgn * mu * f_min) - f
+            w = ca.mtimes(Gi, d)
+            cands.append((det > 0, ca.dot(d, w), w))
+    for ok, cost, w in cands:
+        take = ca.logic_and(ok, cost < best)
+        best = ca.if_else(take, cost, best)
+        w_best = ca.if_else(take, w, w_best)
+        found = ca.logic_or(found, take)
+    active = ca.logic_and(ca.logic_not(inside), found)
+    return ca.if_else(active, ca.mtimes(Bf.T, w_best), ca.SX.zeros(6)), active
+
+
+def _safeguard_sx(ph: PhaseReference, xv: ca.SX, p: ca.SX, u: ca.SX, s: ca.SX, last: bool,
+                  options: TrackerOptions, mu: float | None) -> tuple[ca.SX, ca.SX]:
+    """``(u corrected, active)``: the contact safeguard of a stance at phase time ``s``, with
+    the floor and cone windows of ``TrackerOptions.bounds`` (selected by ``if_else``)."""
+    f0, Bf = contact_force_sx(ph, xv, p)
+    f = f0 + ca.mtimes(Bf, u)
+    fmin = float(options.min_normal_force)
+    if last:
+        du, active = cone_correction_sx(f, Bf, fmin, mu)
+        return ca.if_else(active, u + du, u), active
+    floor_on = s < ph.duration - options.release_time
+    variants = [(floor_on, *cone_correction_sx(f, Bf, fmin, None))]
+    if mu is not None:
+        cone_on = s < ph.duration - options.cone_release_time
+        both = ca.logic_and(floor_on, cone_on)
+        variants = [(both, *cone_correction_sx(f, Bf, fmin, mu)),
+                    (ca.logic_and(floor_on, ca.logic_not(cone_on)),
+                     *cone_correction_sx(f, Bf, fmin, None)),
+                    (ca.logic_and(ca.logic_not(floor_on), cone_on),
+                     *cone_correction_sx(f, Bf, 0.0, mu))]
+    du, sg = ca.SX.zeros(6), ca.SX(0)
+    for on, d, active in variants:
+        take = ca.logic_and(on, active)
+        du = ca.if_else(take, d, du)
+        sg = ca.logic_or(sg, take)
+    return ca.if_else(sg, u + du, u), sg
 
 
 def phase_core(ph: PhaseReference, feedback: bool, safeguard: bool, last: bool,
-               options: TrackerOptions, tau_max: float) -> ca.Function:
+               options: TrackerOptions, tau_max: float, mu: float | None = None
+               ) -> ca.Function:
     """SX law of one phase given the two grid rows around ``s``.
 
     ``(s, x, x_k, x_k1, u_k, u_k1, s_k, s_k1, K_k) -> (u, dx (NDX), u_ref, saturated,
@@ -158,13 +237,7 @@ def phase_core(ph: PhaseReference, feedback: bool, safeguard: bool, last: bool,
     u = ur - ca.mtimes(ca.reshape(Kk, 6, n2), dx) if feedback else ur
     sg = ca.SX(0)
     if safeguard:
-        fmin = float(options.min_normal_force)
-        f0, b = normal_force_sx(ph, xv, p)
-        fn = f0 + ca.dot(b, u)
-        bb = ca.dot(b, b)
-        on = ca.SX(1) if last else s < ph.duration - options.release_time
-        sg = ca.logic_and(ca.logic_and(on, fn < fmin), bb > 0)
-        u = ca.if_else(sg, u + (fmin - fn) * b / ca.if_else(bb > 0, bb, 1.0), u)
+        u, sg = _safeguard_sx(ph, xv, p, u, s, last, options, mu)
     sat = ca.mmax(ca.fabs(u)) > tau_max
     u = ca.fmin(ca.fmax(u, -tau_max), tau_max)
     dxp = ca.vertcat(dx, ca.SX.zeros(NDX - n2))
@@ -244,8 +317,10 @@ def build_tracker_laws(reference: Reference, policy: TVLQRPolicy | None,
         built = []
         for i, ph in enumerate(phases):
             safeguard = not ph.is_flight and opts.min_normal_force is not None
+            mu = None if ph.is_flight else opts.cone_mu(reference.env.mu(
+                ph.mode.contacts[0][1]))
             core = phase_core(ph, feedback, safeguard, i == len(phases) - 1, opts,
-                              reference.tau_max)
+                              reference.tau_max, mu)
             built.append(_jit(core, jit_dir) if jit and not jit_tables else core)
         cores = tuple(built)
     gains = [policy.gains(ph.name).K if feedback else None for ph in phases]

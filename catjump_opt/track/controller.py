@@ -25,9 +25,12 @@ import numpy as np
 
 from catjump_opt.control.tvlqr import TVLQRPolicy
 from catjump_opt.errors import ConfigError
-from catjump_opt.model.contact import surface_normal
+from catjump_opt.model.contact import surface_normal, surface_tangent
 from catjump_opt.sim.integrators import FastCall
 from catjump_opt.track.reference import PhaseReference, Reference
+
+#: Feasibility tolerance of the cone candidates, relative to ``1 + f_min`` [N].
+CONE_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -89,11 +92,12 @@ class OpenLoopController:
         return self.n_saturated / max(self.n_calls, 1)
 
 
-class NormalForce:
-    """Predicted normal force on the pinned toe of a single stance, affine in the torque.
+class ContactForce:
+    """Predicted contact force on the pinned toe of a single stance, affine in the torque.
 
-    ``n·f(x, tau) = f0(x) + b(x)·tau`` with ``f = m (a_com + g e_y)`` (Newton's law for the
-    whole robot, nominal model) and ``ddq_v = M⁻¹ (B tau + Q_fric - C dq - G)``: one SX call
+    ``[f_n; f_t](x, tau) = f0(x) + Bf(x) tau`` in the surface frame (outward normal ``n``,
+    tangent ``surface_tangent``), from Newton's law for the whole robot (nominal model),
+    ``f = m (a_com + g e_y)``, with ``ddq_v = M⁻¹ (B tau + Q_fric - C dq - G)``: one SX call
     for ``M``, the bias, ``B``, the COM Jacobian and its bias, then two small numeric solves.
     """
 
@@ -112,37 +116,166 @@ class NormalForce:
         self.n = n
         self.mass = view.params.mass
         self.g = np.array([0.0, view.params.g])
-        self.normal = np.array(surface_normal(ph.mode.contacts[0][1]))
+        surface = ph.mode.contacts[0][1]
+        self.surface = surface
+        #: rows: outward normal, tangent (world components)
+        self.frame = np.array([surface_normal(surface), surface_tangent(surface)])
 
-    def __call__(self, xv: np.ndarray, p: np.ndarray) -> tuple[float, np.ndarray]:
-        """``(f0 [N], b (6,) [N/(N·m)])``."""
+    def __call__(self, xv: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(f0 (2,) [N], Bf (2, 6) [N/(N·m)])``: normal and tangential rows."""
         n = self.n
         M, h, B, Jc, bias = self.fast(xv[:n], xv[n:], p)
         M, B, Jc = M.reshape(n, n, order="F"), B.reshape(n, 6, order="F"), \
             Jc.reshape(2, n, order="F")
         sol = np.linalg.solve(M, np.column_stack([h, B]))
-        nJ = self.mass * (self.normal @ Jc)
-        f0 = float(nJ @ sol[:, 0] + self.mass * self.normal @ (bias + self.g))
+        nJ = self.mass * (self.frame @ Jc)
+        f0 = nJ @ sol[:, 0] + self.mass * self.frame @ (bias + self.g)
         return f0, nJ @ sol[:, 1:]
+
+
+class NormalForce:
+    """The normal row of :class:`ContactForce`: ``n·f(x, tau) = f0(x) + b(x)·tau``."""
+
+    def __init__(self, ph: PhaseReference):
+        self.force = ContactForce(ph)
+
+    def __call__(self, xv: np.ndarray, p: np.ndarray) -> tuple[float, np.ndarray]:
+        """``(f0 [N], b (6,) [N/(N·m)])``."""
+        f0, Bf = self.force(xv, p)
+        return float(f0[0]), Bf[0]
+
+
+def cone_candidates(f: np.ndarray, G: np.ndarray, f_min: float, mu: float | None):
+    """Candidate corrections of the predicted force ``f = (f_n, f_t)`` [N] onto the set
+    ``S = {f_n >= f_min, |f_t| <= mu f_n}`` (``mu=None``: the floor only) in the metric
+    ``G⁻¹``, ``G = Bf Bfᵀ``.
+
+    Returns a list of ``(feasible, cost, w)``: moving the force by ``G w`` costs the torque
+    change ``Bfᵀ w`` of squared norm ``cost``.  The candidates are ``f`` itself, its
+    projections on the three boundary lines and the two vertices ``(f_min, ±mu f_min)``; the
+    projection onto the convex ``S`` is the cheapest feasible one.
+    """
+    zero = np.zeros(2)
+    fn, ft = float(f[0]), float(f[1])
+    tol = CONE_TOL * (1.0 + abs(f_min))
+    out = [(_inside(fn, ft, f_min, mu, tol), 0.0, zero)]
+    lines = [(np.array([1.0, 0.0]), f_min)]
+    if mu is not None:
+        lines += [(np.array([mu, -1.0]), 0.0), (np.array([mu, 1.0]), 0.0)]
+    for c, e in lines:
+        cGc = float(c @ G @ c)
+        if cGc <= 0.0:
+            continue
+        lam = (e - float(c @ f)) / cGc
+        y = f + lam * (G @ c)
+        out.append((_inside(float(y[0]), float(y[1]), f_min, mu, tol), lam * lam * cGc,
+                    lam * c))
+    if mu is not None:
+        det = float(G[0, 0] * G[1, 1] - G[0, 1] * G[1, 0])
+        if det > 0.0:
+            Gi = np.array([[G[1, 1], -G[0, 1]], [-G[1, 0], G[0, 0]]]) / det
+            for sgn in (1.0, -1.0):
+                d = np.array([f_min, sgn * mu * f_min]) - f
+                w = Gi @ d
+                out.append((True, float(d @ w), w))
+    return out
+
+
+def _inside(fn: float, ft: float, f_min: float, mu: float | None, tol: float) -> bool:
+    if fn < f_min - tol:
+        return False
+    return mu is None or abs(ft) <= mu * fn + tol
+
+
+def cone_correction(f: np.ndarray, Bf: np.ndarray, f_min: float, mu: float | None
+                    ) -> np.ndarray | None:
+    """Least-norm torque change ``du`` (6,) [N·m] that puts the predicted contact force
+    ``f + Bf du`` (``f`` (2,) normal and tangential [N], ``Bf`` (2, 6)) into
+    ``{f_n >= f_min, |f_t| <= mu f_n}``; ``None`` when ``f`` is already inside (or nothing
+    feasible is reachable).
+
+    The QP ``min |du|² s.t. f + Bf du in S`` is the projection of ``f`` onto the polygon
+    ``S`` in the metric ``(Bf Bfᵀ)⁻¹`` (``du = Bfᵀ w``, the force moves by ``Bf Bfᵀ w``),
+    solved exactly by comparing the candidates of :func:`cone_candidates`.
+    """
+    G = Bf @ Bf.T
+    best, w_best = math.inf, None
+    for i, (ok, cost, w) in enumerate(cone_candidates(f, G, f_min, mu)):
+        if ok and i == 0:
+            return None
+        if ok and cost < best:
+            best, w_best = cost, w
+    return None if w_best is None else Bf.T @ w_best
 
 
 @dataclass(frozen=True)
 class TrackerOptions:
-    """Options of :class:`PhaseTracker`.
+    """Options of :class:`PhaseTracker` (and of the compiled tracker).
 
     Attributes
     ----------
     feedback : bool
         ``False`` gives event-indexed feed-forward only.
     min_normal_force : float or None
-        Contact safeguard floor [N] (``None`` disables it).
+        Contact safeguard floor [N] on the predicted normal force in a stance (``None``
+        disables the safeguard, the cone included).
     release_time : float
-        The safeguard stops this long before the reference lift-off [s].
+        The safeguard stops this long before the reference lift-off [s] (never in the last
+        phase, the landing).
+    cone_fraction : float or None
+        Friction-cone safeguard: the predicted contact force is also kept inside the cone
+        ``|f_t| <= cone_fraction * mu * f_n`` (``mu`` of the stance's surface), by the
+        least-norm torque change (:func:`cone_correction`); ``None``: normal force only.
+    cone_release_time : float
+        The cone part stops this long before the reference lift-off [s] (0: it holds until
+        the lift-off, with the floor at 0 N after ``release_time``, so the force can leave
+        along the inside of the cone).
     """
 
     feedback: bool = True
     min_normal_force: float | None = 1.0
     release_time: float = 0.01
+    cone_fraction: float | None = None
+    cone_release_time: float = 0.0
+
+    def __post_init__(self) -> None:
+        f = self.min_normal_force
+        if f is not None and not (_is_number(f) and math.isfinite(f) and f >= 0):
+            raise ConfigError("tracker.min_normal_force",
+                              f"must be a finite number >= 0 N or None, got {f!r}")
+        for k in ("release_time", "cone_release_time"):
+            r = getattr(self, k)
+            if not (_is_number(r) and math.isfinite(r) and r >= 0):
+                raise ConfigError(f"tracker.{k}", f"must be a finite number >= 0 s, got {r!r}")
+        c = self.cone_fraction
+        if c is not None and not (_is_number(c) and 0 < c <= 1):
+            raise ConfigError("tracker.cone_fraction", f"must be a number in (0, 1] or None, "
+                              f"got {c!r}")
+
+    def bounds(self, s: float, duration: float, last: bool, mu: float | None
+               ) -> tuple[float, float | None] | None:
+        """``(f_min [N], mu or None)`` of the safeguard at phase time ``s`` [s] of a stance of
+        ``duration`` (``mu``: :meth:`cone_mu` of its surface), ``None`` when it is off.
+
+        The floor ``min_normal_force`` holds until ``release_time`` before the reference
+        lift-off, the cone until ``cone_release_time`` before it (with the floor 0 N once the
+        floor is released); in the last phase both hold throughout.
+        """
+        if self.min_normal_force is None:
+            return None
+        floor_on = last or s < duration - self.release_time
+        cone_on = mu is not None and (last or s < duration - self.cone_release_time)
+        if not (floor_on or cone_on):
+            return None
+        return (float(self.min_normal_force) if floor_on else 0.0), (mu if cone_on else None)
+
+    def cone_mu(self, mu: float) -> float | None:
+        """The safeguard's friction coefficient on a surface of friction ``mu`` (or None)."""
+        return None if self.cone_fraction is None else self.cone_fraction * float(mu)
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
 class PhaseTracker:
@@ -169,7 +302,9 @@ class PhaseTracker:
         self.K = [None if policy is None or not self.opts.feedback else policy.gains(p.name).K
                   for p in reference.phases]
         self.force_fn = [None if p.is_flight or self.opts.min_normal_force is None
-                         else NormalForce(p) for p in reference.phases]
+                         else ContactForce(p) for p in reference.phases]
+        self.cone_mu = [None if p.is_flight else self.opts.cone_mu(reference.env.mu(
+            p.mode.contacts[0][1])) for p in reference.phases]
         self.maps = [reference.maps[p.view.name] for p in reference.phases]
         self.idx = 0
         self.t_switch = None
@@ -223,11 +358,12 @@ class PhaseTracker:
         u = ur + ufb
         ff = self.force_fn[i]
         last = i == len(phases) - 1  # the landing stance is never released
-        if ff is not None and (last or s < ph.duration - self.opts.release_time):
-            f0, b = ff(xv, p)
-            fn = f0 + float(b @ u)
-            if fn < self.opts.min_normal_force and b @ b > 0:
-                u = u + (self.opts.min_normal_force - fn) * b / (b @ b)
+        bounds = self.opts.bounds(s, ph.duration, last, self.cone_mu[i])
+        if ff is not None and bounds is not None:
+            f0, Bf = ff(xv, p)
+            du = cone_correction(f0 + Bf @ u, Bf, *bounds)
+            if du is not None:
+                u = u + du
                 self.safeguard_calls += 1
         if np.any(np.abs(u) > self.tau_max):
             self.n_saturated += 1
