@@ -147,9 +147,9 @@ class TVLQRWeights:
     landing_weight : float
         Weight [1/m²] on the pre-impact position of the landing toe (last impact).
     swing_toe_weight : float
-        Stage weight [1/(s·m²)] on the position of the free (swing) toe in a stance:
-        ``Q_k = Q + w J_kᵀ J_k`` on the positions, ``J_k`` the toe's Jacobian at the reference
-        (keeps the swing toe on its path, e.g. clear of the wall and the floor in the landing).
+        Stage weight [1/(s·m²)] on the position of the free (swing) toe in the landing (the
+        last phase, a stance): ``Q_k = Q + w J_kᵀ J_k`` on the positions, ``J_k`` the toe's
+        Jacobian at the reference (keeps the swing toe on its path near the wall and floor).
     """
 
     q_pos: float = 100.0
@@ -294,10 +294,11 @@ def swing_toe_jacobians(stance) -> np.ndarray:
     return np.array([np.array(jac(x[: view.n])) for x in stance.x])
 
 
-def stage_weights(ph, weights: TVLQRWeights) -> np.ndarray:
-    """``Q`` (2n, 2n) of a phase, or (N, 2n, 2n) with the swing-toe term of a stance."""
+def stage_weights(ph, weights: TVLQRWeights, swing: bool = True) -> np.ndarray:
+    """``Q`` (2n, 2n) of a phase, or (N, 2n, 2n) with the swing-toe term of a stance
+    (``swing``: the phase is the landing)."""
     Q = weights.Q(ph.n)
-    if ph.is_flight or weights.swing_toe_weight == 0.0:
+    if ph.is_flight or not swing or weights.swing_toe_weight == 0.0:
         return Q
     n = ph.n
     J = swing_toe_jacobians(ph)
@@ -371,7 +372,8 @@ def design_tvlqr(reference, weights: TVLQRWeights | None = None) -> TVLQRPolicy:
                 Jt = landing_toe_jacobian(ph, phases[i + 1].view.pinned)
                 P_end = P_end + weights.landing_weight * Jt.T @ Jt
             out[i + 1] = PhaseGains(out[i + 1].name, out[i + 1].K, out[i + 1].P, Phi)
-        P, K = tv_riccati(A, B, np.diff(ph.s), stage_weights(ph, weights), weights.R(), P_end)
+        P, K = tv_riccati(A, B, np.diff(ph.s), stage_weights(ph, weights, i == len(phases) - 1),
+                          weights.R(), P_end)
         out[i] = PhaseGains(ph.name, K, P, None)
         P_next = P[0]
     return TVLQRPolicy(tuple(out), weights)

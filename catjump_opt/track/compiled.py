@@ -26,6 +26,7 @@ compiled law, called once per step.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import tempfile
@@ -41,7 +42,17 @@ from catjump_opt.sim.control import CompiledController, SwitchedController
 from catjump_opt.sim.fast_dynamics import chol, chol_solve
 from catjump_opt.sim.hybrid import batch_law_function, batch_lengths
 from catjump_opt.sim.integrators import FastCall
-from catjump_opt.track.controller import CONE_TOL, SensorNoise, TrackerOptions
+from catjump_opt.track.controller import (
+    CONE_TOL,
+    GUARD_TOL,
+    ROW_EPS,
+    SensorNoise,
+    ToeGuard,
+    ToeMotion,
+    TrackerOptions,
+    cone_normals,
+    phase_guards,
+)
 from catjump_opt.track.reference import PhaseReference, Reference, view_indices
 
 #: Padded length of the logged state error (the minimal view has 2 x 9 states).
@@ -184,6 +195,67 @@ def cone_correction_sx(f: ca.SX, Bf: ca.SX, f_min: float, mu: float | None
     return ca.if_else(active, ca.mtimes(Bf.T, w_best), ca.SX.zeros(6)), active
 
 
+def halfspace_correction_sx(A: ca.SX, b: ca.SX, u: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """``(du (6), active)``: :func:`~catjump_opt.track.controller.halfspace_correction` in SX
+    (the same subsets in the same order, symbolic Cholesky solves, chosen by ``if_else``; a
+    rank-deficient subset gives NaN, which no comparison accepts)."""
+    m = A.shape[0]
+    nrm = ca.vertcat(*[ca.fmax(ca.norm_2(A[i, :]), ROW_EPS) for i in range(m)])
+    An = ca.vertcat(*[A[i, :] / nrm[i] for i in range(m)])
+    r = (ca.mtimes(A, u) - b) / nrm
+    feasible = ca.SX(1)
+    for i in range(m):
+        feasible = ca.logic_and(feasible, r[i] >= -GUARD_TOL)
+    best, d_best, found = ca.SX(math.inf), ca.SX.zeros(6), ca.SX(0)
+    for k in range(1, min(m, 6) + 1):
+        for S in itertools.combinations(range(m), k):
+            AS = ca.vertcat(*[An[i, :] for i in S])
+            lam = chol_solve(chol(ca.mtimes(AS, AS.T)), -ca.vertcat(*[r[i] for i in S]))
+            d = ca.mtimes(AS.T, lam)
+            res = ca.mtimes(An, d) + r
+            ok = ca.SX(1)
+            for i in range(m):
+                ok = ca.logic_and(ok, res[i] >= -GUARD_TOL)
+            cost = ca.dot(d, d)
+            take = ca.logic_and(ok, cost < best)
+            best = ca.if_else(take, cost, best)
+            d_best = ca.if_else(take, d, d_best)
+            found = ca.logic_or(found, take)
+    active = ca.logic_and(ca.logic_not(feasible), found)
+    return ca.if_else(active, d_best, ca.SX.zeros(6)), active
+
+
+def _guard_row_sx(g: ToeGuard, pos, vel, a0, A) -> tuple[ca.SX, ca.SX]:
+    """:meth:`~catjump_opt.track.controller.ToeGuard.row` in SX: ``(a (1 x 6), b)``."""
+    n = ca.DM(np.asarray(g.normal, dtype=float))
+    a = ca.mtimes(n.T, A)
+    if g.rate is None:
+        return a, g.accel - ca.dot(n, a0)
+    h = ca.dot(n, pos) - g.offset - g.margin
+    return a, -(ca.dot(n, a0) + 2.0 * g.rate * ca.dot(n, vel) + g.rate ** 2 * h)
+
+
+def _guarded_sx(ph: PhaseReference, xv: ca.SX, p: ca.SX, u: ca.SX, s: ca.SX,
+                options: TrackerOptions, mu: float | None, guards: tuple,
+                safeguard: bool) -> tuple[ca.SX, ca.SX]:
+    """``(u corrected, active)`` of a phase with toe guards: the guard rows (and, in the
+    landing, the contact-force rows) in one :func:`halfspace_correction_sx`."""
+    n = ph.view.n
+    motion = ToeMotion(ph, guards[0].chain).fn(xv[:n], xv[n:], p)
+    rows = [_guard_row_sx(g, *motion) for g in guards]
+    A = ca.vertcat(*[r[0] for r in rows])
+    b = ca.vertcat(*[r[1] for r in rows])
+    if safeguard:  # the landing: floor and cone throughout
+        f0, Bf = contact_force_sx(ph, xv, p)
+        C = ca.DM(cone_normals(mu))
+        e = ca.DM([float(options.min_normal_force)] + ([0.0, 0.0] if mu is not None else []))
+        A, b = ca.vertcat(ca.mtimes(C, Bf), A), ca.vertcat(e - ca.mtimes(C, f0), b)
+    du, active = halfspace_correction_sx(A, b, u)
+    on = ca.SX(1) if not ph.is_flight else s < options.release_guard_time
+    sg = ca.logic_and(on, active)
+    return ca.if_else(sg, u + du, u), sg
+
+
 def _safeguard_sx(ph: PhaseReference, xv: ca.SX, p: ca.SX, u: ca.SX, s: ca.SX, last: bool,
                   options: TrackerOptions, mu: float | None) -> tuple[ca.SX, ca.SX]:
     """``(u corrected, active)``: the contact safeguard of a stance at phase time ``s``, with
@@ -213,8 +285,8 @@ def _safeguard_sx(ph: PhaseReference, xv: ca.SX, p: ca.SX, u: ca.SX, s: ca.SX, l
 
 
 def phase_core(ph: PhaseReference, feedback: bool, safeguard: bool, last: bool,
-               options: TrackerOptions, tau_max: float, mu: float | None = None
-               ) -> ca.Function:
+               options: TrackerOptions, tau_max: float, mu: float | None = None,
+               guards: tuple = ()) -> ca.Function:
     """SX law of one phase given the two grid rows around ``s``.
 
     ``(s, x, x_k, x_k1, u_k, u_k1, s_k, s_k1, K_k) -> (u, dx (NDX), u_ref, saturated,
@@ -236,7 +308,9 @@ def phase_core(ph: PhaseReference, feedback: bool, safeguard: bool, last: bool,
     dx = xv - xr
     u = ur - ca.mtimes(ca.reshape(Kk, 6, n2), dx) if feedback else ur
     sg = ca.SX(0)
-    if safeguard:
+    if guards:
+        u, sg = _guarded_sx(ph, xv, p, u, s, options, mu, guards, safeguard)
+    elif safeguard:
         u, sg = _safeguard_sx(ph, xv, p, u, s, last, options, mu)
     sat = ca.mmax(ca.fabs(u)) > tau_max
     u = ca.fmin(ca.fmax(u, -tau_max), tau_max)
@@ -320,7 +394,7 @@ def build_tracker_laws(reference: Reference, policy: TVLQRPolicy | None,
             mu = None if ph.is_flight else opts.cone_mu(reference.env.mu(
                 ph.mode.contacts[0][1]))
             core = phase_core(ph, feedback, safeguard, i == len(phases) - 1, opts,
-                              reference.tau_max, mu)
+                              reference.tau_max, mu, phase_guards(reference, i, opts))
             built.append(_jit(core, jit_dir) if jit and not jit_tables else core)
         cores = tuple(built)
     gains = [policy.gains(ph.name).K if feedback else None for ph in phases]

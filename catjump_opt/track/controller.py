@@ -17,6 +17,7 @@ A controller object holds the state of one run (phase index, logs): build a new 
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -31,6 +32,10 @@ from catjump_opt.track.reference import PhaseReference, Reference
 
 #: Feasibility tolerance of the cone candidates, relative to ``1 + f_min`` [N].
 CONE_TOL = 1e-9
+#: Feasibility tolerance of the unit-norm guard rows [N·m].
+GUARD_TOL = 1e-9
+#: Smallest row norm of a guard row (zero rows are scaled by this).
+ROW_EPS = 1e-12
 
 
 @dataclass(frozen=True)
@@ -208,6 +213,140 @@ def cone_correction(f: np.ndarray, Bf: np.ndarray, f_min: float, mu: float | Non
     return None if w_best is None else Bf.T @ w_best
 
 
+def cone_rows(f0: np.ndarray, Bf: np.ndarray, f_min: float, mu: float | None
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Rows ``A`` (m, 6) and bounds ``b`` (m,) of ``A tau >= b`` for the predicted force
+    ``f0 + Bf tau`` in ``{f_n >= f_min, |f_t| <= mu f_n}`` (m = 1 with ``mu=None``, else 3)."""
+    C = np.array(cone_normals(mu))
+    e = np.array([f_min] + ([0.0, 0.0] if mu is not None else []))
+    return C @ Bf, e - C @ f0
+
+
+def cone_normals(mu: float | None) -> list[list[float]]:
+    """Force-space rows ``c`` of the cone set ``c . f >= e`` (floor, then both cone edges)."""
+    return [[1.0, 0.0]] + ([[mu, -1.0], [mu, 1.0]] if mu is not None else [])
+
+
+def halfspace_correction(A: np.ndarray, b: np.ndarray, u: np.ndarray) -> np.ndarray | None:
+    """Least-norm ``du`` (6,) with ``A (u + du) >= b`` (``A`` (m, 6), ``b`` (m,)); ``None`` when
+    ``u`` is feasible or no candidate is.
+
+    Exact for a few rows: the rows are scaled to unit norm, and for every subset ``S`` of them
+    the least-norm point of ``A_S (u + du) = b_S`` (Cholesky solve of the Gram matrix; rank
+    deficient subsets skipped) is a candidate; the QP's solution is the cheapest feasible one
+    (it is the candidate of its own active set).  Mirrored in SX by
+    :func:`catjump_opt.track.compiled.halfspace_correction_sx`.
+    """
+    nrm = np.maximum(np.linalg.norm(A, axis=1), ROW_EPS)
+    An, r = A / nrm[:, None], (A @ u - b) / nrm
+    if np.all(r >= -GUARD_TOL):
+        return None
+    best, d_best = math.inf, None
+    m = A.shape[0]
+    for k in range(1, min(m, 6) + 1):
+        for S in itertools.combinations(range(m), k):
+            AS = An[list(S)]
+            try:
+                L = np.linalg.cholesky(AS @ AS.T)
+            except np.linalg.LinAlgError:
+                continue
+            lam = np.linalg.solve(L.T, np.linalg.solve(L, -r[list(S)]))
+            d = AS.T @ lam
+            cost = float(d @ d)
+            if np.all(An @ d + r >= -GUARD_TOL) and cost < best:
+                best, d_best = cost, d
+    return d_best
+
+
+@dataclass(frozen=True)
+class ToeGuard:
+    """A one-sided condition on a toe's predicted acceleration, affine in the torque.
+
+    With ``p, v, a = a0 + A tau`` the toe's position, velocity and acceleration [m, m/s,
+    m/s²] and ``n`` a unit normal: ``rate = None`` asks ``n.a >= accel`` (a released toe
+    accelerates away from the surface it left); otherwise the exponential barrier
+    ``n.a + 2 rate n.v + rate² (n.p - offset - margin) >= 0`` keeps ``n.p >= offset + margin``
+    (clearance of a swing toe from a surface plane ``n.p = offset``).
+    """
+
+    chain: str
+    normal: tuple[float, float]
+    offset: float = 0.0
+    margin: float = 0.0
+    rate: float | None = None
+    accel: float = 0.0
+
+    def row(self, pos, vel, a0, A):
+        """``(a (6,), b)`` of ``a . tau >= b`` (numpy arrays, or SX through ``_row_sx``)."""
+        n = np.asarray(self.normal, dtype=float)
+        if self.rate is None:
+            return n @ A, self.accel - float(n @ a0)
+        h = float(n @ pos) - self.offset - self.margin
+        return n @ A, -(float(n @ a0) + 2.0 * self.rate * float(n @ vel) + self.rate ** 2 * h)
+
+
+def toe_motion_sx(view, mode, chain: str, qv, dqv, p):
+    """SX ``(pos (2), vel (2), a0 (2), A (2, 6))`` of toe ``chain`` in a view: the toe's
+    acceleration is ``a0 + A tau`` with ``ddq_v = M⁻¹ (B tau + Q_fric - C dq - G)`` (nominal
+    model, symbolic Cholesky)."""
+    from catjump_opt.model.robot import CHAIN_OFFSET
+    from catjump_opt.sim.fast_dynamics import chol, chol_solve
+
+    o = CHAIN_OFFSET[chain]
+    pos = view.to_redundant(qv, p)[o: o + 2]
+    J = ca.jacobian(pos, qv)
+    vel = ca.mtimes(J, dqv)
+    h = view.friction(mode)(qv, dqv, p) - view.Cdq(qv, dqv, p) - view.G(qv, p)
+    sol = chol_solve(chol(view.M(qv, p)), ca.horzcat(h, view.B(qv, p)))
+    a0 = ca.mtimes(J, sol[:, 0]) + ca.jtimes(vel, qv, dqv)
+    return pos, vel, a0, ca.mtimes(J, sol[:, 1:])
+
+
+class ToeMotion:
+    """Numeric :func:`toe_motion_sx` of one phase's view: ``(x_v, p) -> (pos, vel, a0, A)``."""
+
+    def __init__(self, ph: PhaseReference, chain: str):
+        view = ph.view
+        q, dq = ca.SX.sym("q", view.n), ca.SX.sym("dq", view.n)
+        p = ca.SX.sym("p", view.n_params)
+        out = toe_motion_sx(view, ph.mode, chain, q, dq, p)
+        self.fn = ca.Function(f"toe_{chain}_{ph.name}", [q, dq, p], list(out))
+        self.n = view.n
+
+    def __call__(self, xv: np.ndarray, p: np.ndarray):
+        pos, vel, a0, A = self.fn(xv[: self.n], xv[self.n:], p)
+        return (np.array(pos).ravel(), np.array(vel).ravel(), np.array(a0).ravel(),
+                np.array(A))
+
+
+def phase_guards(reference: Reference, i: int, options: TrackerOptions
+                 ) -> tuple[ToeGuard, ...]:
+    """The toe guards of phase ``i`` (see ``TrackerOptions``): in a flight that follows a
+    stance, the released toe accelerates away from its surface (``release_accel``, during
+    ``release_guard_time``); in the landing (the last phase, a stance), the free toe keeps
+    ``clearance_margin`` from the floor and the wall planes (barrier rate
+    ``clearance_rate``)."""
+    phases = reference.phases
+    ph = phases[i]
+    if ph.is_flight:
+        if options.release_accel is None or i == 0 or phases[i - 1].is_flight:
+            return ()
+        chain, surface = phases[i - 1].mode.contacts[0]
+        return (ToeGuard(chain, surface_normal(surface), accel=options.release_accel),)
+    if options.clearance_margin is None or i != len(phases) - 1:
+        return ()
+    free = "R" if ph.view.pinned == "F" else "F"
+    env = reference.env
+    return tuple(ToeGuard(free, surface_normal(sf), off, options.clearance_margin,
+                          options.clearance_rate)
+                 for sf, off in (("floor", env.floor_y), ("wall", env.wall_x)))
+
+
+def guard_active(options: TrackerOptions, ph: PhaseReference, s: float) -> bool:
+    """Whether the toe guards of ``ph`` act at phase time ``s`` [s]."""
+    return not ph.is_flight or s < options.release_guard_time
+
+
 @dataclass(frozen=True)
 class TrackerOptions:
     """Options of :class:`PhaseTracker` (and of the compiled tracker).
@@ -230,6 +369,16 @@ class TrackerOptions:
         The cone part stops this long before the reference lift-off [s] (0: it holds until
         the lift-off, with the floor at 0 N after ``release_time``, so the force can leave
         along the inside of the cone).
+    release_accel : float or None
+        Release guard [m/s²]: during the first ``release_guard_time`` [s] of a flight that
+        follows a stance, the torque is changed by the least amount that makes the released
+        toe's predicted acceleration along its surface's normal at least this (it leaves the
+        surface instead of coming back into a contact paradox); ``None``: off.
+    clearance_margin : float or None
+        Clearance guard [m] in the landing (the last phase): the free toe's distance to the
+        floor and wall planes is kept >= this by the barrier
+        ``ddh + 2 r dh + r² (h - margin) >= 0``, ``r = clearance_rate`` [1/s], solved together
+        with the contact safeguard (one QP, :func:`halfspace_correction`); ``None``: off.
     """
 
     feedback: bool = True
@@ -237,13 +386,26 @@ class TrackerOptions:
     release_time: float = 0.01
     cone_fraction: float | None = None
     cone_release_time: float = 0.0
+    release_accel: float | None = None
+    release_guard_time: float = 0.02
+    clearance_margin: float | None = None
+    clearance_rate: float = 150.0
 
     def __post_init__(self) -> None:
         f = self.min_normal_force
         if f is not None and not (_is_number(f) and math.isfinite(f) and f >= 0):
             raise ConfigError("tracker.min_normal_force",
                               f"must be a finite number >= 0 N or None, got {f!r}")
-        for k in ("release_time", "cone_release_time"):
+        for k in ("release_accel", "clearance_margin"):
+            v = getattr(self, k)
+            if v is not None and not (_is_number(v) and math.isfinite(v) and v >= 0):
+                raise ConfigError(f"tracker.{k}", f"must be a finite number >= 0 or None, "
+                                  f"got {v!r}")
+        v = self.clearance_rate
+        if not (_is_number(v) and math.isfinite(v) and v > 0):
+            raise ConfigError("tracker.clearance_rate", f"must be a finite number > 0 1/s, "
+                              f"got {v!r}")
+        for k in ("release_time", "cone_release_time", "release_guard_time"):
             r = getattr(self, k)
             if not (_is_number(r) and math.isfinite(r) and r >= 0):
                 raise ConfigError(f"tracker.{k}", f"must be a finite number >= 0 s, got {r!r}")
@@ -306,6 +468,9 @@ class PhaseTracker:
         self.cone_mu = [None if p.is_flight else self.opts.cone_mu(reference.env.mu(
             p.mode.contacts[0][1])) for p in reference.phases]
         self.maps = [reference.maps[p.view.name] for p in reference.phases]
+        self.guards = [phase_guards(reference, i, self.opts) for i in range(len(reference.phases))]
+        self.motion = [ToeMotion(p, g[0].chain) if g else None
+                       for p, g in zip(reference.phases, self.guards, strict=True)]
         self.idx = 0
         self.t_switch = None
         self.switch_times: list[tuple[str, float]] = []
@@ -356,15 +521,11 @@ class PhaseTracker:
         dx = xv - xr
         ufb = -self.K[i][k] @ dx if self.K[i] is not None else np.zeros(6)
         u = ur + ufb
-        ff = self.force_fn[i]
         last = i == len(phases) - 1  # the landing stance is never released
-        bounds = self.opts.bounds(s, ph.duration, last, self.cone_mu[i])
-        if ff is not None and bounds is not None:
-            f0, Bf = ff(xv, p)
-            du = cone_correction(f0 + Bf @ u, Bf, *bounds)
-            if du is not None:
-                u = u + du
-                self.safeguard_calls += 1
+        du = self._correction(i, s, xv, p, u, last)
+        if du is not None:
+            u = u + du
+            self.safeguard_calls += 1
         if np.any(np.abs(u) > self.tau_max):
             self.n_saturated += 1
             u = np.clip(u, -self.tau_max, self.tau_max)
@@ -373,6 +534,29 @@ class PhaseTracker:
         self.log_dx.append(dx)
         self.log_ufb.append(u - ur)
         return u
+
+    def _correction(self, i: int, s: float, xv: np.ndarray, p: np.ndarray, u: np.ndarray,
+                    last: bool) -> np.ndarray | None:
+        """The safeguard's torque change (6,) [N·m] at phase ``i``, time ``s``, or None:
+        the contact force (floor and cone, :func:`cone_correction`) alone, or together with
+        the phase's toe guards in one QP (:func:`halfspace_correction`)."""
+        ph = self.ref.phases[i]
+        ff = self.force_fn[i]
+        bounds = None if ff is None else self.opts.bounds(s, ph.duration, last, self.cone_mu[i])
+        guards = self.guards[i] if guard_active(self.opts, ph, s) else ()
+        if not guards:
+            if bounds is None:
+                return None
+            f0, Bf = ff(xv, p)
+            return cone_correction(f0 + Bf @ u, Bf, *bounds)
+        motion = self.motion[i](xv, p)
+        rows = [g.row(*motion) for g in guards]
+        A, b = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+        if bounds is not None:
+            f0, Bf = ff(xv, p)
+            Ac, bc = cone_rows(f0, Bf, *bounds)
+            A, b = np.vstack([Ac, A]), np.r_[bc, b]
+        return halfspace_correction(A, b, u)
 
     def phase_errors(self) -> dict[str, dict[str, np.ndarray]]:
         """Per phase: grid indices ``k``, state errors ``dx`` (M, 2n), feedback ``u_fb`` (M, 6).
