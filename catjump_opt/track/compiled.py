@@ -7,10 +7,12 @@ Functions, so the simulator integrates whole batches of steps per call.
   of the phase time ``s`` and the redundant simulator state ``x`` (24): the redundant -> view
   map, the grid lookup (index ``k = floor(s / dt + 1e-9)`` and linear interpolation of the
   reference, gain ``K[k]``; table rows fetched by exact-lookup interpolants), the law,
-  the least-norm safeguard (the normal force is affine in ``tau``; same Newton-law formula as
-  :class:`~catjump_opt.track.controller.NormalForce`, with a symbolic Cholesky solve) and the
-  saturation.  A stance followed by a flight carries the flight's law for ``s > duration``
-  (short-circuit ``if_else``), as the Python tracker does.  The phase logic stays in Python
+  the least-norm safeguard (the contact force is affine in ``tau``; same Newton-law formula as
+  :class:`~catjump_opt.track.controller.ContactForce`, with a symbolic Cholesky solve; floor,
+  friction cone and toe guards as in the Python tracker, the small QPs by the same candidates
+  chosen with ``if_else``) and the saturation.  A stance followed by a flight carries the
+  flight's law for ``s > duration`` (short-circuit ``if_else``), as the Python tracker does.
+  The phase logic stays in Python
   (:class:`~catjump_opt.sim.control.SwitchedController`): at its first call after an event the
   tracker advances the phase exactly like ``PhaseTracker`` and hands the engine that phase's
   Function with the clock origin ``t_switch``; the engine batches the steps until the next
@@ -291,6 +293,9 @@ def phase_core(ph: PhaseReference, feedback: bool, safeguard: bool, last: bool,
 
     ``(s, x, x_k, x_k1, u_k, u_k1, s_k, s_k1, K_k) -> (u, dx (NDX), u_ref, saturated,
     safeguard)`` with ``K_k`` the gain (6, 2n) column-major (ignored without feedback).
+    ``mu``: the cone's friction coefficient (``TrackerOptions.cone_mu`` of the surface; None:
+    floor only); ``guards``: the phase's toe guards (``controller.phase_guards``), solved with
+    the contact-force rows as one QP.
     """
     n2 = 2 * ph.n
     s = ca.SX.sym("s")

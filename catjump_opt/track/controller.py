@@ -6,10 +6,16 @@
   (the event actually detected), and the phase clock restarts there.  A stance whose reference
   has ended while the toe is still pinned runs the next flight's law (the lift-off is a
   consequence of the torques).  In a mode that is neither the current nor the next phase's the
-  current phase's law continues (counted in ``off_nominal_calls``).  Optional contact safeguard
-  in a stance: the torque is changed by the least amount that keeps the predicted normal force
-  (nominal model) at least ``min_normal_force`` until ``release_time`` before the reference
-  lift-off (throughout the last phase, the landing).  Torques saturate at ``±tau_max``;
+  current phase's law continues (counted in ``off_nominal_calls``).  Contact safeguard in a
+  stance: the torque is changed by the least amount that keeps the predicted contact force
+  (nominal model, :class:`ContactForce`) pushing with at least ``min_normal_force`` until
+  ``release_time`` before the reference lift-off (throughout the last phase, the landing) and,
+  with ``cone_fraction``, inside the cone ``|f_t| <= cone_fraction mu f_n``
+  (:func:`cone_correction`).  Toe guards (:class:`ToeGuard`, :func:`phase_guards`): a toe that
+  has just left its stance surface accelerates away from it (``release_accel``), and the
+  landing's free toe keeps ``clearance_margin`` from the floor and the wall (a barrier on its
+  predicted acceleration); the guard rows and the contact-force rows are one small QP
+  (:func:`halfspace_correction`).  Torques saturate at ``±tau_max`` after the correction;
   saturated calls are counted.
 
 A controller object holds the state of one run (phase index, logs): build a new one per run.
