@@ -50,9 +50,9 @@ from catjump_opt.track.controller import (
     ROW_EPS,
     SensorNoise,
     ToeGuard,
-    ToeMotion,
     TrackerOptions,
     cone_normals,
+    guard_motions,
     phase_guards,
 )
 from catjump_opt.track.reference import PhaseReference, Reference, view_indices
@@ -239,12 +239,19 @@ def _guard_row_sx(g: ToeGuard, pos, vel, a0, A) -> tuple[ca.SX, ca.SX]:
 
 def _guarded_sx(ph: PhaseReference, xv: ca.SX, p: ca.SX, u: ca.SX, s: ca.SX,
                 options: TrackerOptions, mu: float | None, guards: tuple,
-                safeguard: bool) -> tuple[ca.SX, ca.SX]:
-    """``(u corrected, active)`` of a phase with toe guards: the guard rows (and, in the
+                safeguard: bool, xr: ca.SX, ur: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """``(u corrected, active)`` of a phase with toe guards: the guard rows (relaxed by the
+    reference's own violation at ``xr, ur``, ``controller.relaxed_bound``; and, in the
     landing, the contact-force rows) in one :func:`halfspace_correction_sx`."""
     n = ph.view.n
-    motion = ToeMotion(ph, guards[0].chain).fn(xv[:n], xv[n:], p)
-    rows = [_guard_row_sx(g, *motion) for g in guards]
+    fns = guard_motions(ph, guards)
+    motion = {key: m.fn(xv[:n], xv[n:], p) for key, m in fns.items()}
+    at_ref = {key: m.fn(xr[:n], xr[n:], p) for key, m in fns.items()}
+    rows = []
+    for g in guards:
+        a, bx = _guard_row_sx(g, *motion[(g.chain, g.point)])
+        ar, br = _guard_row_sx(g, *at_ref[(g.chain, g.point)])
+        rows.append((a, bx + ca.fmin(ca.mtimes(ar, ur) - br, 0.0)))
     A = ca.vertcat(*[r[0] for r in rows])
     b = ca.vertcat(*[r[1] for r in rows])
     if safeguard:  # the landing: floor and cone throughout
@@ -314,7 +321,7 @@ def phase_core(ph: PhaseReference, feedback: bool, safeguard: bool, last: bool,
     u = ur - ca.mtimes(ca.reshape(Kk, 6, n2), dx) if feedback else ur
     sg = ca.SX(0)
     if guards:
-        u, sg = _guarded_sx(ph, xv, p, u, s, options, mu, guards, safeguard)
+        u, sg = _guarded_sx(ph, xv, p, u, s, options, mu, guards, safeguard, xr, ur)
     elif safeguard:
         u, sg = _safeguard_sx(ph, xv, p, u, s, last, options, mu)
     sat = ca.mmax(ca.fabs(u)) > tau_max

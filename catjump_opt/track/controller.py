@@ -13,10 +13,10 @@
   with ``cone_fraction``, inside the cone ``|f_t| <= cone_fraction mu f_n``
   (:func:`cone_correction`).  Toe guards (:class:`ToeGuard`, :func:`phase_guards`): a toe that
   has just left its stance surface accelerates away from it (``release_accel``), and the
-  landing's free toe keeps ``clearance_margin`` from the floor and the wall (a barrier on its
-  predicted acceleration); the guard rows and the contact-force rows are one small QP
-  (:func:`halfspace_correction`).  Torques saturate at ``±tau_max`` after the correction;
-  saturated calls are counted.
+  landing's free toe keeps ``clearance_margin`` from the floor and the wall, and its ankle
+  from the floor (a barrier on the predicted acceleration); the guard rows and the
+  contact-force rows are one small QP (:func:`halfspace_correction`).  Torques saturate at
+  ``±tau_max`` after the correction; saturated calls are counted.
 
 A controller object holds the state of one run (phase index, logs): build a new one per run.
 """
@@ -272,7 +272,8 @@ class ToeGuard:
     m/s²] and ``n`` a unit normal: ``rate = None`` asks ``n.a >= accel`` (a released toe
     accelerates away from the surface it left); otherwise the exponential barrier
     ``n.a + 2 rate n.v + rate² (n.p - offset - margin) >= 0`` keeps ``n.p >= offset + margin``
-    (clearance of a swing toe from a surface plane ``n.p = offset``).
+    (clearance of a swing toe from a surface plane ``n.p = offset``).  ``point``: ``"toe"``
+    or ``"ankle"`` (the chain's first joint above the toe, see :func:`toe_motion_sx`).
     """
 
     chain: str
@@ -281,6 +282,7 @@ class ToeGuard:
     margin: float = 0.0
     rate: float | None = None
     accel: float = 0.0
+    point: str = "toe"
 
     def row(self, pos, vel, a0, A):
         """``(a (6,), b)`` of ``a . tau >= b`` (numpy arrays, or SX through ``_row_sx``)."""
@@ -291,15 +293,22 @@ class ToeGuard:
         return n @ A, -(float(n @ a0) + 2.0 * self.rate * float(n @ vel) + self.rate ** 2 * h)
 
 
-def toe_motion_sx(view, mode, chain: str, qv, dqv, p):
-    """SX ``(pos (2), vel (2), a0 (2), A (2, 6))`` of toe ``chain`` in a view: the toe's
-    acceleration is ``a0 + A tau`` with ``ddq_v = M⁻¹ (B tau + Q_fric - C dq - G)`` (nominal
-    model, symbolic Cholesky)."""
-    from catjump_opt.model.robot import CHAIN_OFFSET
+def toe_motion_sx(view, mode, chain: str, qv, dqv, p, point: str = "toe"):
+    """SX ``(pos (2), vel (2), a0 (2), A (2, 6))`` of a point of chain ``chain`` in a view
+    (``point``: ``"toe"``, or ``"ankle"``, the chain's joint 1, robot point ``{chain}_joint1``):
+    its acceleration is ``a0 + A tau`` with ``ddq_v = M⁻¹ (B tau + Q_fric - C dq - G)``
+    (nominal model, symbolic Cholesky)."""
+    from catjump_opt.model.robot import CHAIN_OFFSET, robot_kinematics
     from catjump_opt.sim.fast_dynamics import chol, chol_solve
 
-    o = CHAIN_OFFSET[chain]
-    pos = view.to_redundant(qv, p)[o: o + 2]
+    q = view.to_redundant(qv, p)
+    if point == "toe":
+        o = CHAIN_OFFSET[chain]
+        pos = q[o: o + 2]
+    elif point == "ankle":
+        pos = robot_kinematics(q, view.params)[chain].joints[1]
+    else:
+        raise ConfigError("point", f"expected 'toe' or 'ankle', got {point!r}")
     J = ca.jacobian(pos, qv)
     vel = ca.mtimes(J, dqv)
     h = view.friction(mode)(qv, dqv, p) - view.Cdq(qv, dqv, p) - view.G(qv, p)
@@ -311,12 +320,12 @@ def toe_motion_sx(view, mode, chain: str, qv, dqv, p):
 class ToeMotion:
     """Numeric :func:`toe_motion_sx` of one phase's view: ``(x_v, p) -> (pos, vel, a0, A)``."""
 
-    def __init__(self, ph: PhaseReference, chain: str):
+    def __init__(self, ph: PhaseReference, chain: str, point: str = "toe"):
         view = ph.view
         q, dq = ca.SX.sym("q", view.n), ca.SX.sym("dq", view.n)
         p = ca.SX.sym("p", view.n_params)
-        out = toe_motion_sx(view, ph.mode, chain, q, dq, p)
-        self.fn = ca.Function(f"toe_{chain}_{ph.name}", [q, dq, p], list(out))
+        out = toe_motion_sx(view, ph.mode, chain, q, dq, p, point)
+        self.fn = ca.Function(f"{point}_{chain}_{ph.name}", [q, dq, p], list(out))
         self.n = view.n
 
     def __call__(self, xv: np.ndarray, p: np.ndarray):
@@ -331,7 +340,7 @@ def phase_guards(reference: Reference, i: int, options: TrackerOptions
     stance, the released toe accelerates away from its surface (``release_accel``, during
     ``release_guard_time``); in the landing (the last phase, a stance), the free toe keeps
     ``clearance_margin`` from the floor and the wall planes (barrier rate
-    ``clearance_rate``)."""
+    ``clearance_rate``; and its ankle from the floor)."""
     phases = reference.phases
     ph = phases[i]
     if ph.is_flight:
@@ -344,8 +353,20 @@ def phase_guards(reference: Reference, i: int, options: TrackerOptions
     free = "R" if ph.view.pinned == "F" else "F"
     env = reference.env
     return tuple(ToeGuard(free, surface_normal(sf), off, options.clearance_margin,
-                          options.clearance_rate)
-                 for sf, off in (("floor", env.floor_y), ("wall", env.wall_x)))
+                          options.clearance_rate, point=pt)
+                 for pt, sf, off in (("toe", "floor", env.floor_y), ("toe", "wall", env.wall_x),
+                                     ("ankle", "floor", env.floor_y)))
+
+
+def relaxed_bound(b: float, slack_ref: float) -> float:
+    """A guard's bound ``b`` relaxed by the reference's own violation: ``slack_ref`` is
+    ``a(x_ref) . u_ref - b(x_ref)`` (negative where the reference does not meet the guard)."""
+    return b + min(slack_ref, 0.0)
+
+
+def guard_motions(ph: PhaseReference, guards: tuple[ToeGuard, ...]) -> dict:
+    """``{(chain, point): ToeMotion}`` of the points the guards of ``ph`` watch."""
+    return {(g.chain, g.point): ToeMotion(ph, g.chain, g.point) for g in guards}
 
 
 def guard_active(options: TrackerOptions, ph: PhaseReference, s: float) -> bool:
@@ -382,7 +403,8 @@ class TrackerOptions:
         surface instead of coming back into a contact paradox); ``None``: off.
     clearance_margin : float or None
         Clearance guard [m] in the landing (the last phase): the free toe's distance to the
-        floor and wall planes is kept >= this by the barrier
+        floor and wall planes, and its ankle's (joint 1) to the floor, are kept >= this by
+        the barrier
         ``ddh + 2 r dh + r² (h - margin) >= 0``, ``r = clearance_rate`` [1/s], solved together
         with the contact safeguard (one QP, :func:`halfspace_correction`); ``None``: off.
     """
@@ -475,8 +497,8 @@ class PhaseTracker:
             p.mode.contacts[0][1])) for p in reference.phases]
         self.maps = [reference.maps[p.view.name] for p in reference.phases]
         self.guards = [phase_guards(reference, i, self.opts) for i in range(len(reference.phases))]
-        self.motion = [ToeMotion(p, g[0].chain) if g else None
-                       for p, g in zip(reference.phases, self.guards, strict=True)]
+        self.motion = [guard_motions(p, g) for p, g in zip(reference.phases, self.guards,
+                                                            strict=True)]
         self.idx = 0
         self.t_switch = None
         self.switch_times: list[tuple[str, float]] = []
@@ -528,7 +550,7 @@ class PhaseTracker:
         ufb = -self.K[i][k] @ dx if self.K[i] is not None else np.zeros(6)
         u = ur + ufb
         last = i == len(phases) - 1  # the landing stance is never released
-        du = self._correction(i, s, xv, p, u, last)
+        du = self._correction(i, s, xv, p, u, last, xr, ur)
         if du is not None:
             u = u + du
             self.safeguard_calls += 1
@@ -542,10 +564,12 @@ class PhaseTracker:
         return u
 
     def _correction(self, i: int, s: float, xv: np.ndarray, p: np.ndarray, u: np.ndarray,
-                    last: bool) -> np.ndarray | None:
+                    last: bool, xr: np.ndarray, ur: np.ndarray) -> np.ndarray | None:
         """The safeguard's torque change (6,) [N·m] at phase ``i``, time ``s``, or None:
         the contact force (floor and cone, :func:`cone_correction`) alone, or together with
-        the phase's toe guards in one QP (:func:`halfspace_correction`)."""
+        the phase's toe guards in one QP (:func:`halfspace_correction`).  ``xr, ur``: the
+        reference state and torque there; a guard the reference itself violates is relaxed
+        by that amount (:func:`relaxed_bound`), so the nominal run is left alone."""
         ph = self.ref.phases[i]
         ff = self.force_fn[i]
         bounds = None if ff is None else self.opts.bounds(s, ph.duration, last, self.cone_mu[i])
@@ -555,9 +579,12 @@ class PhaseTracker:
                 return None
             f0, Bf = ff(xv, p)
             return cone_correction(f0 + Bf @ u, Bf, *bounds)
-        motion = self.motion[i](xv, p)
-        rows = [g.row(*motion) for g in guards]
-        A, b = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+        motion = {key: m(xv, p) for key, m in self.motion[i].items()}
+        at_ref = {key: m(xr, p) for key, m in self.motion[i].items()}
+        rows = [(g.row(*motion[(g.chain, g.point)]), g.row(*at_ref[(g.chain, g.point)]))
+                for g in guards]
+        A = np.array([r[0][0] for r in rows])
+        b = np.array([relaxed_bound(bx, float(ar @ ur) - br) for (_, bx), (ar, br) in rows])
         if bounds is not None:
             f0, Bf = ff(xv, p)
             Ac, bc = cone_rows(f0, Bf, *bounds)
