@@ -131,33 +131,37 @@ def test_halfspace_correction_is_the_qp_solution_and_sx_equals_numpy():
 
 
 def test_guarded_torques_satisfy_the_guards_in_the_kkt_dynamics(synthetic):
-    """The landing with a clearance margin the reference violates (the rear toe is 12-62 mm
-    above the floor): the corrected torque's KKT toe acceleration meets the barrier; a
-    release-style acceleration row on the flight is met with equality."""
-    ref, policy = synthetic
+    """The landing's guard rows with a 80 mm clearance (violated: the rear toe is 12-62 mm
+    above the floor) solved by ``halfspace_correction``: the corrected torque's KKT
+    accelerations of the toe and the ankle meet every barrier; a release row on the flight is
+    met with equality."""
+    ref, _ = synthetic
     model = build_robot_model(ref.params, ref.env)
     opts = TrackerOptions(clearance_margin=0.08, clearance_rate=60.0)
     land = ref.phases[1]
     guards = phase_guards(ref, 1, opts)
-    assert [g.normal for g in guards] == [(0.0, 1.0), (1.0, 0.0)]
-    tr = PhaseTracker(ref, policy, opts)
-    o = CHAIN_OFFSET["R"]
+    assert [(g.point, g.normal) for g in guards] == [
+        ("toe", (0.0, 1.0)), ("toe", (1.0, 0.0)), ("ankle", (0.0, 1.0))]
+    motions = {pt: ToeMotion(land, "R", pt) for pt in ("toe", "ankle")}
     n_corrected = 0
     for k in range(0, land.n_grid, 5):
         xv, u = land.x[k], land.u[k]
-        du = tr._correction(1, land.s[k], xv, land.anchor, u, True)
+        rows = [g.row(*motions[g.point](xv, land.anchor)) for g in guards]
+        A, b = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+        du = halfspace_correction(A, b, u)
         if du is None:
             continue
         n_corrected += 1
         q, dq = ref.maps[land.view.name].to_redundant(xv, land.anchor)
-        a = kkt_ddq(model, q, dq, u + du, ("F",))[o: o + 2]
-        pos, vel = q[o: o + 2], dq[o: o + 2]
+        ddq = kkt_ddq(model, q, dq, u + du, ("F",))
         for g in guards:
+            pos, vel, acc = point_motion_fd(ref, g.point, q, dq, ddq)
             n = np.array(g.normal)
             h = n @ pos - g.offset - g.margin
-            assert n @ a + 2 * g.rate * (n @ vel) + g.rate ** 2 * h >= -1e-6
+            assert n @ acc + 2 * g.rate * (n @ vel) + g.rate ** 2 * h >= -1e-2  # FD accuracy
     assert n_corrected >= 5
     flight = ref.phases[0]
+    o = CHAIN_OFFSET["R"]
     g = ToeGuard("R", (0.0, 1.0), accel=30.0)
     pos, vel, a0, A = ToeMotion(flight, "R")(flight.x[-1], flight.anchor)
     row, bnd = g.row(pos, vel, a0, A)
@@ -166,9 +170,66 @@ def test_guarded_torques_satisfy_the_guards_in_the_kkt_dynamics(synthetic):
     assert kkt_ddq(model, q, dq, flight.u[-1] + du, ())[o + 1] == pytest.approx(30.0, abs=1e-6)
 
 
+def point_motion_fd(ref, point, q, dq, ddq, h=1e-4):
+    """Position, velocity and acceleration of the rear toe or ankle along
+    ``q(t) = q + dq t + ddq t^2 / 2`` by central differences of the robot's named points."""
+    from catjump_opt.track.runner import points_function
+
+    P = points_function(ref)
+    j = 1 if point == "toe" else 5  # robot_points: F toe, R toe, F joints 1-3, R joints 1-3
+
+    def at(t):
+        return np.array(P(q + dq * t + 0.5 * ddq * t * t))[:, j]
+
+    p0, pp, pm = at(0.0), at(h), at(-h)
+    return p0, (pp - pm) / (2 * h), (pp - 2 * p0 + pm) / h**2
+
+
+def test_ankle_motion_equals_finite_differences_of_the_kkt_motion(synthetic):
+    ref, _ = synthetic
+    model = build_robot_model(ref.params, ref.env)
+    land = ref.phases[1]
+    tm = ToeMotion(land, "R", "ankle")
+    for k in (0, land.n_grid - 1):
+        q, dq = ref.maps[land.view.name].to_redundant(land.x[k], land.anchor)
+        ddq = kkt_ddq(model, q, dq, land.u[k], ("F",))
+        pos, vel, a0, A = tm(land.x[k], land.anchor)
+        p_fd, v_fd, a_fd = point_motion_fd(ref, "ankle", q, dq, ddq)
+        np.testing.assert_allclose(pos, p_fd, atol=1e-12)
+        np.testing.assert_allclose(vel, v_fd, rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(a0 + A @ land.u[k], a_fd, rtol=1e-4, atol=1e-3)
+    with pytest.raises(ConfigError, match="point"):
+        ToeMotion(land, "R", "knee")
+
+
+def test_guards_relax_to_the_reference_and_leave_the_nominal_run_alone(synthetic):
+    """At the reference state and torque a guard the reference violates gives no correction;
+    off the reference the corrected torque meets the relaxed bound ``b + min(g_ref, 0)``."""
+    ref, _ = synthetic
+    opts = TrackerOptions(clearance_margin=0.08, clearance_rate=60.0)
+    land = ref.phases[1]
+    tr = PhaseTracker(ref, None, opts)
+    rng = np.random.default_rng(1)
+    n_checked = 0
+    for k in range(0, land.n_grid, 4):
+        xr, ur = land.x[k], land.u[k]
+        assert tr._correction(1, land.s[k], xr, land.anchor, ur, True, xr, ur) is None
+        xv = xr + np.r_[rng.uniform(-0.05, 0.05, land.n), np.zeros(land.n)]
+        du = tr._correction(1, land.s[k], xv, land.anchor, ur, True, xr, ur)
+        if du is None:
+            continue
+        n_checked += 1
+        for g in tr.guards[1]:
+            a, b = g.row(*tr.motion[1][(g.chain, g.point)](xv, land.anchor))
+            ar, br = g.row(*tr.motion[1][(g.chain, g.point)](xr, land.anchor))
+            assert a @ (ur + du) >= b + min(ar @ ur - br, 0.0) - 1e-6
+    assert n_checked >= 3
+
+
 def test_compiled_guard_cores_equal_python(synthetic):
     """Flight core with a release row (given explicitly: the synthetic run has no stance
-    before its flight) and landing core with clearance + cone rows: SX == numpy to 1e-9."""
+    before its flight) and landing core with clearance + cone rows, at states off the
+    reference: SX == numpy to 1e-9."""
     ref, _ = synthetic
     opts = TrackerOptions(clearance_margin=0.08, clearance_rate=60.0, cone_fraction=0.5,
                           release_guard_time=0.02)
@@ -179,17 +240,19 @@ def test_compiled_guard_cores_equal_python(synthetic):
     for i, guards, safeguard, mu in cases:
         ph = ref.phases[i]
         core = phase_core(ph, False, safeguard, i == 1, opts, 1e3, mu, guards)
-        tr.guards[i], tr.motion[i] = guards, ToeMotion(ph, guards[0].chain)
+        tr.guards[i] = guards
+        tr.motion[i] = {(g.chain, g.point): ToeMotion(ph, g.chain, g.point) for g in guards}
         hits = 0
-        for s in np.linspace(0.0, min(ph.duration, 0.04), 9):
+        for s in np.linspace(0.0, min(ph.duration, 0.04), 13):
             k = ph.index(s)
-            xv = ph.x[k]
+            xr, ur = ph.x[k], ph.u[k]
+            xv = xr + np.r_[rng.uniform(-0.05, 0.05, ph.n), rng.uniform(-0.5, 0.5, ph.n)]
             q, dq = ref.maps[ph.view.name].to_redundant(xv, ph.anchor)
-            u0 = ph.u[k] + rng.uniform(-2, 2, 6)
-            out = core(s, np.r_[q, dq], xv, xv, u0, u0, ph.s[k], ph.s[k],
+            out = core(s, np.r_[q, dq], xr, xr, ur, ur, ph.s[k], ph.s[k],
                        np.zeros(6 * 2 * ph.n))
-            du = tr._correction(i, s, xv, ph.anchor, u0, i == 1)
-            want = u0 if du is None else u0 + du
+            xv_sim = ref.maps[ph.view.name](q, dq)[0]  # the view state the core sees
+            du = tr._correction(i, s, xv_sim, ph.anchor, ur, i == 1, xr, ur)
+            want = ur if du is None else ur + du
             np.testing.assert_allclose(np.array(out[0]).ravel(), want, atol=1e-9)
             assert float(out[4]) == (du is not None)
             hits += du is not None
