@@ -416,7 +416,7 @@ class TrackerOptions:
     cone_release_time: float = 0.0
     release_accel: float | None = 5.0
     release_guard_time: float = 0.02
-    clearance_margin: float | None = 0.003
+    clearance_margin: float | None = 0.01
     clearance_rate: float = 150.0
 
     def __post_init__(self) -> None:
