@@ -241,8 +241,7 @@ def _guarded_sx(ph: PhaseReference, xv: ca.SX, p: ca.SX, u: ca.SX, s: ca.SX,
                 options: TrackerOptions, mu: float | None, guards: tuple,
                 safeguard: bool, xr: ca.SX, ur: ca.SX) -> tuple[ca.SX, ca.SX]:
     """``(u corrected, active)`` of a phase with toe guards: the guard rows (relaxed by the
-    reference state's own violation at ``xr`` under the same torque ``u``,
-    ``controller.relaxed_bound``; ``ur`` unused; and, in the
+    reference's own violation at ``xr, ur``, ``controller.relaxed_bound``; and, in the
     landing, the contact-force rows) in one :func:`halfspace_correction_sx`."""
     n = ph.view.n
     fns = guard_motions(ph, guards)
@@ -252,7 +251,7 @@ def _guarded_sx(ph: PhaseReference, xv: ca.SX, p: ca.SX, u: ca.SX, s: ca.SX,
     for g in guards:
         a, bx = _guard_row_sx(g, *motion[(g.chain, g.point)])
         ar, br = _guard_row_sx(g, *at_ref[(g.chain, g.point)])
-        rows.append((a, bx + ca.fmin(ca.mtimes(ar, u) - br, 0.0)))
+        rows.append((a, bx + ca.fmin(ca.mtimes(ar, ur) - br, 0.0)))
     A = ca.vertcat(*[r[0] for r in rows])
     b = ca.vertcat(*[r[1] for r in rows])
     if safeguard:  # the landing: floor and cone throughout

@@ -359,9 +359,8 @@ def phase_guards(reference: Reference, i: int, options: TrackerOptions
 
 
 def relaxed_bound(b: float, slack_ref: float) -> float:
-    """A guard's bound ``b`` relaxed by the reference state's own violation: ``slack_ref`` is
-    ``a(x_ref) . u - b(x_ref)`` with the law's torque ``u`` (negative where the reference
-    state does not meet the guard under that torque)."""
+    """A guard's bound ``b`` relaxed by the reference's own violation: ``slack_ref`` is
+    ``a(x_ref) . u_ref - b(x_ref)`` (negative where the reference does not meet the guard)."""
     return b + min(slack_ref, 0.0)
 
 
@@ -417,7 +416,7 @@ class TrackerOptions:
     cone_release_time: float = 0.0
     release_accel: float | None = 5.0
     release_guard_time: float = 0.02
-    clearance_margin: float | None = 0.003
+    clearance_margin: float | None = 0.01
     clearance_rate: float = 150.0
 
     def __post_init__(self) -> None:
@@ -568,11 +567,9 @@ class PhaseTracker:
                     last: bool, xr: np.ndarray, ur: np.ndarray) -> np.ndarray | None:
         """The safeguard's torque change (6,) [N·m] at phase ``i``, time ``s``, or None:
         the contact force (floor and cone, :func:`cone_correction`) alone, or together with
-        the phase's toe guards in one QP (:func:`halfspace_correction`).  ``xr``: the
-        reference state there; a guard the reference state itself violates under the same
-        torque ``u`` is relaxed by that amount (:func:`relaxed_bound`), so a run on the
-        reference is left alone whatever its feed-forward (ILC).  ``ur`` is unused (kept for
-        the call signature of the compiled core's inputs)."""
+        the phase's toe guards in one QP (:func:`halfspace_correction`).  ``xr, ur``: the
+        reference state and torque there; a guard the reference itself violates is relaxed
+        by that amount (:func:`relaxed_bound`), so the nominal run is left alone."""
         ph = self.ref.phases[i]
         ff = self.force_fn[i]
         bounds = None if ff is None else self.opts.bounds(s, ph.duration, last, self.cone_mu[i])
@@ -587,7 +584,7 @@ class PhaseTracker:
         rows = [(g.row(*motion[(g.chain, g.point)]), g.row(*at_ref[(g.chain, g.point)]))
                 for g in guards]
         A = np.array([r[0][0] for r in rows])
-        b = np.array([relaxed_bound(bx, float(ar @ u) - br) for (_, bx), (ar, br) in rows])
+        b = np.array([relaxed_bound(bx, float(ar @ ur) - br) for (_, bx), (ar, br) in rows])
         if bounds is not None:
             f0, Bf = ff(xv, p)
             Ac, bc = cone_rows(f0, Bf, *bounds)

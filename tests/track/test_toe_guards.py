@@ -272,7 +272,7 @@ def test_compiled_run_with_an_active_clearance_guard_equals_python(synthetic):
 def test_guards_of_the_phases_and_options():
     """Which phases get guards, and option errors naming their key."""
     o = TrackerOptions()
-    assert o.release_accel == 5.0 and o.clearance_margin == 0.003
+    assert o.release_accel == 5.0 and o.clearance_margin == 0.01
     off = dataclasses.replace(o, release_accel=None, clearance_margin=None)
     assert off.release_accel is None
     for key, value in (("release_accel", -1.0), ("clearance_margin", float("nan")),
