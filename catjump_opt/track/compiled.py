@@ -320,15 +320,18 @@ def phase_core(ph: PhaseReference, feedback: bool, safeguard: bool, last: bool,
     dx = xv - xr
     u = ur - ca.mtimes(ca.reshape(Kk, 6, n2), dx) if feedback else ur
     sg = ca.SX(0)
+    u_base = ur  # logged as u_ref: the feedback u_fb = u - u_ref is measured from it
     if guards:
+        u_law = u
         u, sg = _guarded_sx(ph, xv, p, u, s, options, mu, guards, safeguard, xr, ur)
+        u_base = ur + (u - u_law)  # a guard correction is not learned by ILC
     elif safeguard:
         u, sg = _safeguard_sx(ph, xv, p, u, s, last, options, mu)
     sat = ca.mmax(ca.fabs(u)) > tau_max
     u = ca.fmin(ca.fmax(u, -tau_max), tau_max)
     dxp = ca.vertcat(dx, ca.SX.zeros(NDX - n2))
     return ca.Function(f"core_{ph.name}", [s, x, xk, xk1, uk, uk1, sk, sk1, Kk],
-                       [u, dxp, ur, sat, sg], {"cse": True})
+                       [u, dxp, u_base, sat, sg], {"cse": True})
 
 
 def _phase_out(ph: PhaseReference, core: ca.Function, K: np.ndarray | None, s: ca.MX,

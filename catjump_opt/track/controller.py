@@ -551,16 +551,19 @@ class PhaseTracker:
         u = ur + ufb
         last = i == len(phases) - 1  # the landing stance is never released
         du = self._correction(i, s, xv, p, u, last, xr, ur)
+        u_base = ur  # what the logged feedback is measured from
         if du is not None:
             u = u + du
             self.safeguard_calls += 1
+            if self.guards[i]:  # a guard correction is not learned by ILC (see u_fb)
+                u_base = ur + du
         if np.any(np.abs(u) > self.tau_max):
             self.n_saturated += 1
             u = np.clip(u, -self.tau_max, self.tau_max)
         self.log_phase.append(i)
         self.log_k.append(k)
         self.log_dx.append(dx)
-        self.log_ufb.append(u - ur)
+        self.log_ufb.append(u - u_base)
         return u
 
     def _correction(self, i: int, s: float, xv: np.ndarray, p: np.ndarray, u: np.ndarray,
@@ -595,7 +598,10 @@ class PhaseTracker:
         """Per phase: grid indices ``k``, state errors ``dx`` (M, 2n), feedback ``u_fb`` (M, 6).
 
         ``u_fb`` is the applied torque minus the feed-forward (feedback, safeguard and
-        saturation included).
+        saturation included), except the correction of a phase with toe guards: it is
+        measured from the feed-forward plus that correction, so ILC does not learn the guards
+        (the guards are relaxed against the feed-forward, and learning their corrections
+        ratchets them: the synthetic landing's ILC criterion rose 3x over 3 trials).
         """
         out = {}
         ph_idx = np.array(self.log_phase, dtype=int)
