@@ -72,10 +72,12 @@ CODEGEN_ENV = "CATJUMP_CODEGEN"
 #: Compiler flags; part of the cache key.  ``-O0``: -O1 evaluates only ~15 % faster and
 #: compiles 4x longer (62 s instead of 15 s for a stance phase).
 CC_FLAGS = ("-O0", "-fPIC", "-shared")
-#: Options of the per-interval derivative Functions: common subexpressions merged (the
-#: symbolic Hessian repeats many; 58k -> 41k instructions for a stance interval's Hessian,
-#: 32k -> 21k for its Jacobian, the same values bit for bit).
-SX_OPTIONS = {"cse": True}
+#: Options of the per-interval derivative Functions.  ``{"cse": True}`` (merging common
+#: subexpressions) was measured and is not used: 58k -> 41k instructions for a stance
+#: interval's Hessian, 32k -> 21k for its Jacobian, 25-30 % less CPU per call, but the values
+#: change by rounding (<= 2.4e-17) and the chaotic iteration paths with them: ``vertical_jump``
+#: then ends at another local optimum (effort 4.59 with an unresolved flight instead of 2.73).
+SX_OPTIONS: dict = {}
 #: Names of the generated per-interval functions inside every library.
 _CG_NAMES = {"jac": "cj_interval_jac", "hess": "cj_interval_hess", "grad": "cj_interval_grad"}
 
