@@ -526,9 +526,9 @@ def with_intervals(cfg: ProblemConfig, factor: float = 1.0, divisor: int = 1,
 
     A phase with custom relative interval lengths (``mesh``) keeps its grading: with an
     integer ``factor`` (and ``divisor`` 1) each interval is split into ``factor`` equal parts;
-    otherwise the old intervals are merged into the new count by equal groups of the old
-    ones (``numpy.array_split`` order, so the grading is kept where it was fine).  Nothing else
-    changes (``raw`` keeps the file's values).
+    with fewer intervals the old ones are merged into the new count by consecutive groups
+    (``numpy.array_split`` sizes, so the grading is kept where it was fine); any other
+    increase gives a uniform mesh.  Nothing else changes (``raw`` keeps the file's values).
     """
     if not (math.isfinite(factor) and factor > 0):
         raise ConfigError("factor", f"must be a finite number > 0, got {factor!r}")
