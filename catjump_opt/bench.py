@@ -297,7 +297,7 @@ def _profiled_solve(label: str, cfg: ProblemConfig, opts: Mapping[str, Any], n_i
 def _figures(label: str, sol, n_intervals: int, cpu: float) -> SolveFigures:
     r = sol.result
     evals = {k[len("nlp_"):]: v for k, v in r.evaluations.items() if k.startswith("nlp_")}
-    stage = getattr(sol, "coarse", None)
+    stage = sol.coarse
     return SolveFigures(
         label=label, n_var=int(r.x_nlp.size), n_con=int(r.lam_g.size),
         n_intervals=n_intervals, model_time_s=float(sol.setup_time_s),

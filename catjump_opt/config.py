@@ -348,6 +348,14 @@ def check_sequence(phases: tuple[PhaseConfig, ...]) -> None:
                               "and flight phases must alternate")
 
 
+def _mu_fraction(prob: Mapping[str, Any], key: str) -> float:
+    """``problem.<key>``: a fraction of the friction coefficient in (0, 1], default 1."""
+    v = _number(prob.get(key, 1.0), f"problem.{key}", positive=True)
+    if v > 1.0:
+        raise ConfigError(f"problem.{key}", f"expected a fraction of mu in (0, 1], got {v!r}")
+    return v
+
+
 def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig:
     """Validate a config mapping (as read from TOML) into a :class:`ProblemConfig`."""
     if not isinstance(cfg, Mapping):
@@ -369,16 +377,8 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     if not isinstance(start_forces, bool):
         raise ConfigError("problem.impact_start_forces",
                           f"expected true or false, got {start_forces!r}")
-    start_cone = _number(prob.get("impact_start_cone", 1.0), "problem.impact_start_cone",
-                         positive=True)
-    if start_cone > 1.0:
-        raise ConfigError("problem.impact_start_cone",
-                          f"expected a fraction of mu in (0, 1], got {start_cone!r}")
-    cone_fraction = _number(prob.get("cone_fraction", 1.0), "problem.cone_fraction",
-                            positive=True)
-    if cone_fraction > 1.0:
-        raise ConfigError("problem.cone_fraction",
-                          f"expected a fraction of mu in (0, 1], got {cone_fraction!r}")
+    start_cone = _mu_fraction(prob, "impact_start_cone")
+    cone_fraction = _mu_fraction(prob, "cone_fraction")
     if start_forces and torque_rate_weight == 0:
         raise ConfigError("problem.impact_start_forces",
                           "needs torques as states (problem.torque_rate_weight > 0): the torque "

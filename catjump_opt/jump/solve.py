@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pickle
 import time
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -177,8 +177,7 @@ class CoarseStage:
     time_s: float
 
     def to_dict(self) -> dict[str, Any]:
-        return {"divisor": self.divisor, "intervals": self.intervals, "status": self.status,
-                "used": self.used, "iterations": self.iterations, "time_s": self.time_s}
+        return asdict(self)
 
 
 def transcription_of(cfg: ProblemConfig):

@@ -72,12 +72,6 @@ CODEGEN_ENV = "CATJUMP_CODEGEN"
 #: Compiler flags; part of the cache key.  ``-O0``: -O1 evaluates only ~15 % faster and
 #: compiles 4x longer (62 s instead of 15 s for a stance phase).
 CC_FLAGS = ("-O0", "-fPIC", "-shared")
-#: Options of the per-interval derivative Functions.  ``{"cse": True}`` (merging common
-#: subexpressions) was measured and is not used: 58k -> 41k instructions for a stance
-#: interval's Hessian, 32k -> 21k for its Jacobian, 25-30 % less CPU per call, but the values
-#: change by rounding (<= 2.4e-17) and the chaotic iteration paths with them: ``vertical_jump``
-#: then ends at another local optimum (effort 4.59 with an unresolved flight instead of 2.73).
-SX_OPTIONS: dict = {}
 #: Names of the generated per-interval functions inside every library.
 _CG_NAMES = {"jac": "cj_interval_jac", "hess": "cj_interval_hess", "grad": "cj_interval_grad"}
 
@@ -154,13 +148,15 @@ def _local_derivatives(blk: IntervalBlock, obj_scale: float) -> _Local:
     grad = ca.jacobian(cost, y)
     hess = ca.triu(ca.hessian(sigma * cost + ca.dot(lam, g), y)[0])
     name = blk.function.name()
+    # CasADi's {"cse": True} here (merged common subexpressions) was measured and not used:
+    # 58k -> 41k instructions for a stance interval's Hessian, 25-30 % less CPU per call, but
+    # the values change by rounding (<= 2.4e-17) and the chaotic iteration paths with them:
+    # vertical_jump then ends at a worse local optimum (effort 4.59 instead of 2.73).
     return _Local(
-        grad=ca.Function(f"{name}_grad", [y, frac], [_nz(grad)], ["y", "frac"], ["grad"],
-                         SX_OPTIONS),
-        jac=ca.Function(f"{name}_jac", [y, frac], [_nz(jac)], ["y", "frac"], ["jac"],
-                        SX_OPTIONS),
+        grad=ca.Function(f"{name}_grad", [y, frac], [_nz(grad)], ["y", "frac"], ["grad"]),
+        jac=ca.Function(f"{name}_jac", [y, frac], [_nz(jac)], ["y", "frac"], ["jac"]),
         hess=ca.Function(f"{name}_hess", [y, frac, lam, sigma], [_nz(hess)],
-                         ["y", "frac", "lam", "sigma"], ["hess"], SX_OPTIONS),
+                         ["y", "frac", "lam", "sigma"], ["hess"]),
         grad_sp=grad.sparsity(), jac_sp=jac.sparsity(), hess_sp=hess.sparsity(),
     )
 

@@ -285,7 +285,8 @@ class ToeGuard:
     point: str = "toe"
 
     def row(self, pos, vel, a0, A):
-        """``(a (6,), b)`` of ``a . tau >= b`` (numpy arrays, or SX through ``_row_sx``)."""
+        """``(a (6,), b)`` of ``a . tau >= b`` (numpy arrays; the SX twin is
+        ``track.compiled._guard_row_sx``)."""
         n = np.asarray(self.normal, dtype=float)
         if self.rate is None:
             return n @ A, self.accel - float(n @ a0)
