@@ -156,6 +156,12 @@ class ProblemConfig:
         nor lands at the end keeps at least this clearance from the wall-and-roof block [m]
         (0: only outside it).  The resolved wall jump otherwise passes the fore toe within
         millimetres of the wall just before the kick.
+    landing_block_margin : float
+        In the last phase, when it is a single stance (the landing), every robot point but
+        the landing toe keeps at least this clearance from the wall-and-roof block [m] (0: only
+        outside it).  The resolved wall jump otherwise ends with the hanging rear toe 2-8 mm
+        from the wall and the fore foot's midpoint 3 mm from the roof edge, where a perturbed
+        robot touches them.
     impact_start_forces : bool
         After every touchdown, the stance's toe force at the first instant (the post-impact
         state, the torques there, the accelerations from the equations of motion as link
@@ -210,6 +216,7 @@ class ProblemConfig:
     regular_switches: bool = False
     landing_floor_clearance: float = 0.0
     flight_block_margin: float = 0.0
+    landing_block_margin: float = 0.0
     impact_start_forces: bool = False
     impact_start_cone: float = 1.0
     cone_fraction: float = 1.0
@@ -365,8 +372,8 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     _keys(prob, {"name", "objective", "weights", "transcription", "degree", "landing_margin",
                  "clearance_smoothing", "description", "torque_rate_weight",
                  "normal_force_margin", "regular_switches", "landing_floor_clearance",
-                 "flight_block_margin", "impact_start_forces", "impact_start_cone",
-                 "cone_fraction"},
+                 "flight_block_margin", "landing_block_margin", "impact_start_forces",
+                 "impact_start_cone", "cone_fraction"},
           "problem")
     regular = prob.get("regular_switches", False)
     if not isinstance(regular, bool):
@@ -510,6 +517,8 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
                                         "problem.landing_floor_clearance", nonneg=True),
         flight_block_margin=_number(prob.get("flight_block_margin", 0.0),
                                     "problem.flight_block_margin", nonneg=True),
+        landing_block_margin=_number(prob.get("landing_block_margin", 0.0),
+                                     "problem.landing_block_margin", nonneg=True),
         impact_start_forces=start_forces,
         impact_start_cone=start_cone,
         cone_fraction=cone_fraction,

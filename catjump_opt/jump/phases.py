@@ -189,8 +189,9 @@ def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig, landing: str | Non
     toe, with ``problem.regular_switches``): that toe's rows hold at the interior points only
     (``landing_clearance``), so that they are not active together with the impact at the end.
     ``final_floor_margin > 0`` [m] adds ``y >= floor_y + margin`` at the phase's final point
-    (``landing_floor_clearance``).  ``block_margin`` [m]: the points of ``margin_chains`` keep
-    at least this block clearance (``problem.flight_block_margin``).
+    (``landing_floor_clearance``).  ``block_margin`` [m]: the points whose name starts with
+    one of ``margin_chains`` (``"F"``, ``"R"``, ``"junction"``) keep at least this block
+    clearance (:func:`_block_margin`).
     """
     from catjump_opt.model.contact import block_clearance
 
@@ -236,6 +237,16 @@ def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig, landing: str | Non
                                np.full(k, final_floor_margin), np.full(k, np.inf),
                                where="final"),)
     return out
+
+
+def _block_margin(pm: PhaseModel, cfg: ProblemConfig, last: bool) -> float:
+    """Block clearance [m] of the margin points: ``problem.flight_block_margin`` in a flight
+    (the chains of neither the departing nor the landing toe), ``problem.landing_block_margin``
+    in the last phase when it is a single stance (every point but the landing toe), 0
+    otherwise."""
+    if pm.config.is_flight:
+        return cfg.flight_block_margin
+    return cfg.landing_block_margin if last and not pm.is_double else 0.0
 
 
 def released_toe_rising(pm: PhaseModel, cfg: ProblemConfig, toe: str) -> PathConstraint:
@@ -365,8 +376,9 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
     path += list(clearance_constraints(
         pm, cfg, landing if cfg.regular_switches else None,
         cfg.landing_floor_clearance if last else 0.0,
-        block_margin=cfg.flight_block_margin if pm.config.is_flight else 0.0,
-        margin_chains=tuple(c for c in ("F", "R") if c not in (landing, departing))))
+        block_margin=_block_margin(pm, cfg, last),
+        margin_chains=(tuple(c for c in ("F", "R") if c not in (landing, departing))
+                       if pm.config.is_flight else ("F", "R", "junction"))))
     if released is not None:
         path.append(released_toe_rising(pm, cfg, released))
 

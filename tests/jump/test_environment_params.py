@@ -152,3 +152,26 @@ def test_flight_block_margin_applies_to_the_chain_that_neither_leaves_nor_lands(
     raw["problem"]["flight_block_margin"] = "2 cm"
     with pytest.raises(ConfigError, match="problem.flight_block_margin"):
         parse_config(raw)
+
+
+def test_landing_block_margin_applies_to_every_point_of_the_landing_only(cfg):
+    from catjump_opt.config import parse_config
+    from catjump_opt.errors import ConfigError
+
+    raw = dict(cfg.raw)
+    raw["problem"] = dict(raw["problem"], landing_block_margin=0.02)
+    pb = build_jump_problem(parse_config(raw))
+    by_name = {ph.name: ph for ph in pb.spec.phases}
+    for name in by_name:
+        c = next(c for c in by_name[name].path if c.name == "block_clearance")
+        lb = np.asarray(c.lb, dtype=float)
+        if name != "land":  # no flight margin in this config, no other stance gets it
+            assert np.all(lb == 0.0), name
+            continue
+        # the landing pins the fore toe: its rows are every other point, in POINT_NAMES order
+        keep = [nm for nm in POINT_NAMES if nm != "F_toe"]
+        assert lb.size == len(keep)
+        np.testing.assert_array_equal(lb, np.full(len(keep), 0.02))
+    raw["problem"]["landing_block_margin"] = -0.02
+    with pytest.raises(ConfigError, match="problem.landing_block_margin"):
+        parse_config(raw)
