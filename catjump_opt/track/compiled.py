@@ -53,6 +53,7 @@ from catjump_opt.track.controller import (
     TrackerOptions,
     cone_normals,
     guard_motions,
+    next_phase,
     phase_guards,
 )
 from catjump_opt.track.reference import PhaseReference, Reference, view_indices
@@ -468,13 +469,13 @@ class CompiledTracker(SwitchedController):
             self.t_switch = t
         if mode == phases[self.idx].label:
             return False
-        for j in (self.idx + 1, self.idx + 2):
-            if j < len(phases) and phases[j].label == mode:
-                self.idx = j
-                self.t_switch = t
-                self.switch_times.append((phases[j].name, t))
-                return False
-        return True
+        j = next_phase(self.opts, phases, self.idx, mode, t - self.t_switch)
+        if j is None:
+            return True
+        self.idx = j
+        self.t_switch = t
+        self.switch_times.append((phases[j].name, t))
+        return False
 
     def __call__(self, t: float, x: np.ndarray, mode: str) -> np.ndarray:
         self._logs = None

@@ -6,7 +6,9 @@
   (the event actually detected), and the phase clock restarts there.  A stance whose reference
   has ended while the toe is still pinned runs the next flight's law (the lift-off is a
   consequence of the torques).  In a mode that is neither the current nor the next phase's the
-  current phase's law continues (counted in ``off_nominal_calls``).  Contact safeguard in a
+  current phase's law continues (counted in ``off_nominal_calls``), and so it does after a
+  lift-off more than 30 ms before a stance's reference lift-off (``early_liftoff``: a
+  perturbed toe's hop is not the planned lift-off).  Contact safeguard in a
   stance: the torque is changed by the least amount that keeps the predicted contact force
   (nominal model, :class:`ContactForce`) pushing with at least ``min_normal_force`` until
   ``release_time`` before the reference lift-off (throughout the last phase, the landing) and,
@@ -408,6 +410,13 @@ class TrackerOptions:
         the barrier
         ``ddh + 2 r dh + r² (h - margin) >= 0``, ``r = clearance_rate`` [1/s], solved together
         with the contact safeguard (one QP, :func:`halfspace_correction`); ``None``: off.
+    early_liftoff : float or None
+        A lift-off more than this before the stance's reference lift-off [s] is taken for a
+        hop of a perturbed toe, not for the planned lift-off: the stance's law continues
+        (off-nominal calls; past the stance's reference end the next flight's law, on the
+        stance's clock) instead of the next flight's law starting its clock there
+        (:func:`next_phase`).  ``None``: every lift-off switches.  A window, not a fraction:
+        a perturbed kick (30 ms) leaves the wall a few ms early for real.
     """
 
     feedback: bool = True
@@ -419,6 +428,7 @@ class TrackerOptions:
     release_guard_time: float = 0.02
     clearance_margin: float | None = 0.01
     clearance_rate: float = 150.0
+    early_liftoff: float | None = 0.03
 
     def __post_init__(self) -> None:
         f = self.min_normal_force
@@ -438,6 +448,10 @@ class TrackerOptions:
             r = getattr(self, k)
             if not (_is_number(r) and math.isfinite(r) and r >= 0):
                 raise ConfigError(f"tracker.{k}", f"must be a finite number >= 0 s, got {r!r}")
+        e = self.early_liftoff
+        if e is not None and not (_is_number(e) and math.isfinite(e) and e >= 0):
+            raise ConfigError("tracker.early_liftoff", f"must be a finite number >= 0 s or "
+                              f"None, got {e!r}")
         c = self.cone_fraction
         if c is not None and not (_is_number(c) and 0 < c <= 1):
             raise ConfigError("tracker.cone_fraction", f"must be a number in (0, 1] or None, "
@@ -463,6 +477,25 @@ class TrackerOptions:
     def cone_mu(self, mu: float) -> float | None:
         """The safeguard's friction coefficient on a surface of friction ``mu`` (or None)."""
         return None if self.cone_fraction is None else self.cone_fraction * float(mu)
+
+
+def next_phase(options: TrackerOptions, phases, idx: int, mode: str, s: float) -> int | None:
+    """The phase the tracker switches to when the simulator reports contact ``mode`` at phase
+    time ``s`` [s] of phase ``idx`` (``None``: no switch; the current law continues).
+
+    The next phase or the one after it (a skipped flight) whose contact mode is ``mode``,
+    except that a stance's lift-off into the next flight more than ``options.early_liftoff``
+    before the stance's reference duration is not a switch (a hop, see
+    :class:`TrackerOptions`).
+    """
+    for j in (idx + 1, idx + 2):
+        if j < len(phases) and phases[j].label == mode:
+            early = options.early_liftoff
+            if (early is not None and j == idx + 1 and phases[j].is_flight
+                    and not phases[idx].is_flight and s < phases[idx].duration - early):
+                return None
+            return j
+    return None
 
 
 def _is_number(v) -> bool:
@@ -524,13 +557,13 @@ class PhaseTracker:
             self.t_switch = t
         if mode == phases[self.idx].label:
             return
-        for j in (self.idx + 1, self.idx + 2):
-            if j < len(phases) and phases[j].label == mode:
-                self.idx = j
-                self.t_switch = t
-                self.switch_times.append((phases[j].name, t))
-                return
-        self.off_nominal_calls += 1
+        j = next_phase(self.opts, phases, self.idx, mode, t - self.t_switch)
+        if j is None:
+            self.off_nominal_calls += 1
+            return
+        self.idx = j
+        self.t_switch = t
+        self.switch_times.append((phases[j].name, t))
 
     def __call__(self, t: float, x: np.ndarray, mode: str) -> np.ndarray:
         self.n_calls += 1
