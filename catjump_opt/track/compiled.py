@@ -453,6 +453,7 @@ class CompiledTracker(SwitchedController):
         self.laws = laws or build_tracker_laws(reference, policy, self.opts, jit)
         self.idx = 0
         self.t_switch: float | None = None
+        self.hopping = False  # a lift-off taken for a hop (next_phase)
         self.switch_times: list[tuple[str, float]] = []
         self._off = False  # the last call's mode is off-nominal
         # chronological chunks: ("call", phase, off, row) or ("batch", phase, off, t_org, T, X)
@@ -467,9 +468,10 @@ class CompiledTracker(SwitchedController):
         phases = self.ref.phases
         if self.t_switch is None:
             self.t_switch = t
+        j, self.hopping = next_phase(self.opts, phases, self.idx, mode, t - self.t_switch,
+                                     self.hopping)
         if mode == phases[self.idx].label:
             return False
-        j = next_phase(self.opts, phases, self.idx, mode, t - self.t_switch)
         if j is None:
             return True
         self.idx = j

@@ -412,7 +412,8 @@ class TrackerOptions:
         with the contact safeguard (one QP, :func:`halfspace_correction`); ``None``: off.
     early_liftoff : float or None
         A lift-off more than this before the stance's reference lift-off [s] is taken for a
-        hop of a perturbed toe, not for the planned lift-off: the stance's law continues
+        hop of a perturbed toe, not for the planned lift-off: until the toe is back on its
+        surface (or the contact of a later phase is made) the stance's law continues
         (off-nominal calls; past the stance's reference end the next flight's law, on the
         stance's clock) instead of the next flight's law starting its clock there
         (:func:`next_phase`).  ``None``: every lift-off switches.  A window, not a fraction:
@@ -479,23 +480,29 @@ class TrackerOptions:
         return None if self.cone_fraction is None else self.cone_fraction * float(mu)
 
 
-def next_phase(options: TrackerOptions, phases, idx: int, mode: str, s: float) -> int | None:
-    """The phase the tracker switches to when the simulator reports contact ``mode`` at phase
-    time ``s`` [s] of phase ``idx`` (``None``: no switch; the current law continues).
+def next_phase(options: TrackerOptions, phases, idx: int, mode: str, s: float,
+               hopping: bool = False) -> tuple[int | None, bool]:
+    """``(phase, hopping)``: the phase the tracker switches to when the simulator reports
+    contact ``mode`` at phase time ``s`` [s] of phase ``idx`` (``None``: no switch, the current
+    law continues), and whether the robot is in a hop.
 
     The next phase or the one after it (a skipped flight) whose contact mode is ``mode``,
     except that a stance's lift-off into the next flight more than ``options.early_liftoff``
-    before the stance's reference duration is not a switch (a hop, see
-    :class:`TrackerOptions`).
+    before the stance's reference duration is a hop (see :class:`TrackerOptions`): no switch
+    until the toe is back on its surface or another phase's contact is made, however long
+    the flight lasts (``hopping`` carries that from call to call).
     """
+    if mode == phases[idx].label:
+        return None, False
     for j in (idx + 1, idx + 2):
         if j < len(phases) and phases[j].label == mode:
             early = options.early_liftoff
             if (early is not None and j == idx + 1 and phases[j].is_flight
-                    and not phases[idx].is_flight and s < phases[idx].duration - early):
-                return None
-            return j
-    return None
+                    and not phases[idx].is_flight
+                    and (hopping or s < phases[idx].duration - early)):
+                return None, True
+            return j, False
+    return None, hopping
 
 
 def _is_number(v) -> bool:
@@ -535,6 +542,7 @@ class PhaseTracker:
                                                             strict=True)]
         self.idx = 0
         self.t_switch = None
+        self.hopping = False  # a lift-off taken for a hop (next_phase)
         self.switch_times: list[tuple[str, float]] = []
         self.n_calls = 0
         self.n_saturated = 0
@@ -555,9 +563,10 @@ class PhaseTracker:
         phases = self.ref.phases
         if self.t_switch is None:
             self.t_switch = t
+        j, self.hopping = next_phase(self.opts, phases, self.idx, mode, t - self.t_switch,
+                                     self.hopping)
         if mode == phases[self.idx].label:
             return
-        j = next_phase(self.opts, phases, self.idx, mode, t - self.t_switch)
         if j is None:
             self.off_nominal_calls += 1
             return
