@@ -239,14 +239,18 @@ def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig, landing: str | Non
     return out
 
 
-def _block_margin(pm: PhaseModel, cfg: ProblemConfig, last: bool) -> float:
-    """Block clearance [m] of the margin points: ``problem.flight_block_margin`` in a flight
-    (the chains of neither the departing nor the landing toe), ``problem.landing_block_margin``
-    in the last phase when it is a single stance (every point but the landing toe), 0
-    otherwise."""
+def _block_margin(pm: PhaseModel, cfg: ProblemConfig, last: bool, landing: str | None,
+                  departing: str | None) -> tuple[float, tuple[str, ...]]:
+    """``(margin [m], point-name prefixes)`` of the block clearance margin:
+    ``problem.flight_block_margin`` in a flight for the chains of neither the departing nor the
+    landing toe, ``problem.landing_block_margin`` in the last phase when it is a single stance
+    for every point (the pinned landing toe has no row), no margin otherwise."""
     if pm.config.is_flight:
-        return cfg.flight_block_margin
-    return cfg.landing_block_margin if last and not pm.is_double else 0.0
+        return cfg.flight_block_margin, tuple(c for c in ("F", "R")
+                                              if c not in (landing, departing))
+    if last and not pm.is_double:
+        return cfg.landing_block_margin, ("F", "R", "junction")
+    return 0.0, ()
 
 
 def released_toe_rising(pm: PhaseModel, cfg: ProblemConfig, toe: str) -> PathConstraint:
@@ -376,9 +380,7 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
     path += list(clearance_constraints(
         pm, cfg, landing if cfg.regular_switches else None,
         cfg.landing_floor_clearance if last else 0.0,
-        block_margin=_block_margin(pm, cfg, last),
-        margin_chains=(tuple(c for c in ("F", "R") if c not in (landing, departing))
-                       if pm.config.is_flight else ("F", "R", "junction"))))
+        *_block_margin(pm, cfg, last, landing, departing)))
     if released is not None:
         path.append(released_toe_rising(pm, cfg, released))
 

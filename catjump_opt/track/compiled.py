@@ -51,9 +51,9 @@ from catjump_opt.track.controller import (
     SensorNoise,
     ToeGuard,
     TrackerOptions,
+    advance_phase,
     cone_normals,
     guard_motions,
-    next_phase,
     phase_guards,
 )
 from catjump_opt.track.reference import PhaseReference, Reference, view_indices
@@ -148,12 +148,6 @@ def contact_force_sx(ph: PhaseReference, xv: ca.SX, p: ca.SX) -> tuple[ca.SX, ca
     g = ca.DM([0.0, view.params.g])
     f0 = ca.mtimes(nJ, sol[:, 0]) + mass * ca.mtimes(frame, bias + g)
     return f0, ca.mtimes(nJ, sol[:, 1:])
-
-
-def normal_force_sx(ph: PhaseReference, xv: ca.SX, p: ca.SX) -> tuple[ca.SX, ca.SX]:
-    """``(f0, b)``: the normal row of :func:`contact_force_sx`, ``f0 + b . tau`` [N]."""
-    f0, Bf = contact_force_sx(ph, xv, p)
-    return f0[0], Bf[0, :].T
 
 
 def _inside_sx(fn: ca.SX, ft: ca.SX, f_min: float, mu: float | None, tol: float) -> ca.SX:
@@ -464,20 +458,9 @@ class CompiledTracker(SwitchedController):
     # -- engine interface ------------------------------------------------------------------
 
     def _advance(self, t: float, mode: str) -> bool:
-        """``PhaseTracker._advance``; returns whether this call is off-nominal."""
-        phases = self.ref.phases
-        if self.t_switch is None:
-            self.t_switch = t
-        j, self.hopping = next_phase(self.opts, phases, self.idx, mode, t - self.t_switch,
-                                     self.hopping)
-        if mode == phases[self.idx].label:
-            return False
-        if j is None:
-            return True
-        self.idx = j
-        self.t_switch = t
-        self.switch_times.append((phases[j].name, t))
-        return False
+        """``PhaseTracker._advance`` (:func:`~catjump_opt.track.controller.advance_phase`);
+        returns whether this call is off-nominal."""
+        return advance_phase(self, t, mode)
 
     def __call__(self, t: float, x: np.ndarray, mode: str) -> np.ndarray:
         self._logs = None

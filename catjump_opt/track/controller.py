@@ -146,18 +146,6 @@ class ContactForce:
         return f0, nJ @ sol[:, 1:]
 
 
-class NormalForce:
-    """The normal row of :class:`ContactForce`: ``n·f(x, tau) = f0(x) + b(x)·tau``."""
-
-    def __init__(self, ph: PhaseReference):
-        self.force = ContactForce(ph)
-
-    def __call__(self, xv: np.ndarray, p: np.ndarray) -> tuple[float, np.ndarray]:
-        """``(f0 [N], b (6,) [N/(N·m)])``."""
-        f0, Bf = self.force(xv, p)
-        return float(f0[0]), Bf[0]
-
-
 def cone_candidates(f: np.ndarray, G: np.ndarray, f_min: float, mu: float | None):
     """Candidate corrections of the predicted force ``f = (f_n, f_t)`` [N] onto the set
     ``S = {f_n >= f_min, |f_t| <= mu f_n}`` (``mu=None``: the floor only) in the metric
@@ -505,6 +493,29 @@ def next_phase(options: TrackerOptions, phases, idx: int, mode: str, s: float,
     return None, hopping
 
 
+def advance_phase(tracker, t: float, mode: str) -> bool:
+    """Advance a tracker's phase on the contact ``mode`` the simulator reports at ``t`` [s];
+    returns whether the call is off-nominal (no switch, ``mode`` not the current phase's).
+
+    ``tracker`` holds the phase state both trackers share: ``ref``, ``opts``, ``idx``,
+    ``t_switch`` (``None`` before the first call), ``hopping`` and ``switch_times``; the
+    switch is :func:`next_phase`'s, and the new phase's clock starts at ``t``.
+    """
+    phases = tracker.ref.phases
+    if tracker.t_switch is None:
+        tracker.t_switch = t
+    j, tracker.hopping = next_phase(tracker.opts, phases, tracker.idx, mode,
+                                    t - tracker.t_switch, tracker.hopping)
+    if mode == phases[tracker.idx].label:
+        return False
+    if j is None:
+        return True
+    tracker.idx = j
+    tracker.t_switch = t
+    tracker.switch_times.append((phases[j].name, t))
+    return False
+
+
 def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
@@ -560,19 +571,8 @@ class PhaseTracker:
         return self.n_saturated / max(self.n_calls, 1)
 
     def _advance(self, t: float, mode: str) -> None:
-        phases = self.ref.phases
-        if self.t_switch is None:
-            self.t_switch = t
-        j, self.hopping = next_phase(self.opts, phases, self.idx, mode, t - self.t_switch,
-                                     self.hopping)
-        if mode == phases[self.idx].label:
-            return
-        if j is None:
+        if advance_phase(self, t, mode):
             self.off_nominal_calls += 1
-            return
-        self.idx = j
-        self.t_switch = t
-        self.switch_times.append((phases[j].name, t))
 
     def __call__(self, t: float, x: np.ndarray, mode: str) -> np.ndarray:
         self.n_calls += 1

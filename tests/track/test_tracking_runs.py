@@ -11,7 +11,7 @@ from catjump_opt.errors import ConfigError
 from catjump_opt.io import read_trajectory_csv
 from catjump_opt.model.robot import Q_NAMES
 from catjump_opt.sim.robot import build_robot_hybrid
-from catjump_opt.track.controller import NormalForce
+from catjump_opt.track.controller import ContactForce
 from catjump_opt.track.plant import PlantSpec
 from catjump_opt.track.reference import load_reference
 from catjump_opt.track.session import TrackSession
@@ -73,12 +73,13 @@ def test_normal_force_prediction_equals_the_simulator_contact_force(session):
     """Stance force from Newton's law in the pinned view vs the redundant KKT multipliers."""
     ref = session.reference
     land = ref.phases[1]
-    nf = NormalForce(land)
+    force = ContactForce(land)
     hy = build_robot_hybrid(ref.params, ref.env)
     rng = np.random.default_rng(0)
     for k in (0, land.n_grid // 2, land.n_grid - 1):
         u = land.u[k] + rng.uniform(-1, 1, 6)
-        f0, b = nf(land.x[k], land.anchor)
+        f0, Bf = force(land.x[k], land.anchor)
+        f0, b = float(f0[0]), Bf[0]  # the normal row
         q, dq = ref.maps["pinned_F"].to_redundant(land.x[k], land.anchor)
         f_sim = hy.normal_forces(np.r_[q, dq], u, "F:roof")["F"]
         assert f0 + b @ u == pytest.approx(f_sim, rel=1e-8, abs=1e-8)
