@@ -67,8 +67,45 @@ def register(sub) -> None:
                    help="Coulomb sliding contacts in the plant (a toe whose no-slip force or "
                         "impulse leaves the friction cone slides); default: the paper's "
                         "no-slip contacts")
+    p.add_argument("--tracker", action="append", default=[], metavar="KEY=VALUE",
+                   help="a tracker option (TrackerOptions field), repeatable, e.g. "
+                        "early_liftoff=0.05, cone_fraction=0.8, clearance_margin=none, "
+                        "feedback=false; units as in TrackerOptions (s, N, m, m/s², 1/s)")
     p.add_argument("--no-plots", action="store_true")
     p.set_defaults(func=run)
+
+
+def tracker_options(items):
+    """``TrackerOptions`` from ``KEY=VALUE`` strings (``--tracker``): ``none`` is ``None``,
+    ``true``/``false`` for the boolean ``feedback``, numbers otherwise; an unknown key or a
+    value that is not a number names itself in the error."""
+    import dataclasses
+
+    from catjump_opt.errors import ConfigError
+    from catjump_opt.track.controller import TrackerOptions
+
+    fields = {f.name: f for f in dataclasses.fields(TrackerOptions)}
+    kw: dict = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key, text = key.strip().replace("-", "_"), text.strip()
+        if not sep or key not in fields:
+            raise ConfigError("--tracker", f"expected KEY=VALUE with KEY one of "
+                                           f"{', '.join(fields)}; got {item!r}")
+        if text.lower() == "none":
+            value = None
+        elif key == "feedback":
+            if text.lower() not in ("true", "false"):
+                raise ConfigError(f"--tracker {key}", f"expected true or false, got {text!r}")
+            value = text.lower() == "true"
+        else:
+            try:
+                value = float(text)
+            except ValueError:
+                raise ConfigError(f"--tracker {key}",
+                                  f"expected a number or none, got {text!r}") from None
+        kw[key] = value
+    return TrackerOptions(**kw)
 
 
 def _executor(args):
@@ -114,6 +151,8 @@ def _robustness(args, session, out: Path, t0: float) -> int:
 
 
 def run(args) -> int:
+    import dataclasses
+
     from catjump_opt.control.trial_ilc import ILCOptions
     from catjump_opt.control.tvlqr import TVLQRWeights
     from catjump_opt.errors import ConfigError
@@ -139,7 +178,8 @@ def run(args) -> int:
         raise ConfigError("--substeps", f"must be >= 1, got {args.substeps}")
     settings = RunSettings(jit=bool(jit), compiled=not args.python_controller,
                            integrator=args.integrator, max_step=args.max_step,
-                           substeps=args.substeps, sliding=args.sliding)
+                           substeps=args.substeps, sliding=args.sliding,
+                           tracker=tracker_options(args.tracker))
     session = TrackSession.load(args.run_dir, weights, settings, start_phase=args.start_phase)
     if args.robustness:
         return _robustness(args, session, out, t0)
@@ -148,7 +188,8 @@ def run(args) -> int:
                     "jit": settings.jit, "integrator": settings.integrator,
                     "step_s": settings.step, "substeps": settings.n_substeps,
                     "integrator_tol": settings.tol, "sliding": settings.sliding,
-                    "plant": plant.__dict__, "weights": weights.__dict__}
+                    "plant": plant.__dict__, "weights": weights.__dict__,
+                    "tracker": dataclasses.asdict(settings.tracker)}
     if args.controller == "ilc":
         hist, last = session.ilc(plant, ILCOptions(gain=args.ilc_gain, trials=args.trials))
         report["criterion"] = hist.criterion

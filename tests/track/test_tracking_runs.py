@@ -131,6 +131,37 @@ def test_track_command_refuses_bad_options(synthetic_run, tmp_path, capsys):
     assert "mass_error" in capsys.readouterr().err
 
 
+def test_track_command_passes_tracker_options(synthetic_run, tmp_path):
+    # ``--tracker feedback=false`` turns the TVLQR tracker into the event-indexed
+    # feed-forward: the same run as ``--controller feedforward``, and unlike the default
+    args = ["track", str(synthetic_run), "--mass-error", "0.1", "--seed", "2", "--no-plots",
+            "--no-jit"]
+    reps = {}
+    for name, extra in (("ff", ["--controller", "feedforward"]),
+                        ("off", ["--tracker", "feedback=false", "--tracker",
+                                 "early_liftoff=none"]),
+                        ("tv", [])):
+        assert main(args + extra + ["--out", str(tmp_path / name)]) == 0
+        reps[name] = json.loads((tmp_path / name / "tracking.json").read_text())
+    assert reps["off"]["tracker"]["feedback"] is False
+    assert reps["off"]["tracker"]["early_liftoff"] is None
+    assert reps["tv"]["tracker"]["feedback"] is True
+    err = {k: reps[k]["runs"][0]["max_tracking_error"] for k in reps}
+    assert err["off"] == err["ff"]
+    assert err["tv"] != err["ff"]
+
+
+@pytest.mark.parametrize("item, named", [("bogus=1", "--tracker"),
+                                         ("early_liftoff=soon", "--tracker early_liftoff"),
+                                         ("feedback=1", "--tracker feedback"),
+                                         ("release_time=none", "tracker.release_time"),
+                                         ("cone_fraction", "--tracker")])
+def test_track_command_names_bad_tracker_options(synthetic_run, tmp_path, capsys, item, named):
+    assert main(["track", str(synthetic_run), "--out", str(tmp_path / "x"),
+                 "--tracker", item]) == 2
+    assert named in capsys.readouterr().err
+
+
 def test_sensor_noise_is_seeded(session):
     a = session.run("tvlqr", PlantSpec(noise=1e-3, seed=4)).metrics
     b = session.run("tvlqr", PlantSpec(noise=1e-3, seed=4)).metrics
