@@ -13,6 +13,11 @@ for SPD matrices, so the expression is numerically stable away from constraint s
 (where ``J`` loses rank and every method fails).  Agreement with the model's KKT solve is
 tested to 1e-9 in all 16 modes.
 
+``M`` and ``C dq`` are written in closed form per chain (:func:`chain_mass`,
+:func:`chain_bias`: 239 and 271 SX instructions for both chains, against 576 and 1,581 for
+the model's automatically differentiated Lagrangian terms, to which they are tested equal);
+a simulator step costs ~40 % fewer instructions with them.
+
 The same factorisations give the impact map / velocity projection
 ``dq+ = dq - M^{-1} J^T X^{-1} J dq`` and the M-metric Gauss-Newton position step
 ``d = -M^{-1} J^T X^{-1} r``.
@@ -226,6 +231,129 @@ def contact_rows(model: RobotModel, mode: ContactMode, slide: Slide) -> ContactR
     return ContactRows(J, A, L)
 
 
+def chain_bias(q: ca.SX, dq: ca.SX, m, l, a) -> ca.SX:
+    """Velocity-product force ``C(q, dq) dq`` (6,) of one chain in closed form [N, N·m].
+
+    A second derivation of the Lagrangian term ``d/dt(dT/d dq) - dT/dq - M ddq`` of
+    :func:`catjump_opt.model.lagrange.lagrangian_terms` (which differentiates the kinetic
+    energy symbolically, ~790 SX instructions per chain), here ~5x fewer.  With the link
+    centres of mass ``p_i = (x, y) + sum_{k<i} l_k e(phi_k) + a_i e(phi_i)``,
+    ``e(phi) = (cos phi, sin phi)``, absolute angles ``phi_i = th_1 + ... + th_i`` and
+    ``w_k = dphi_k``, the kinetic energy is ``sum_i m_i |J_i dq|^2 / 2 + J_i w_i^2 / 2`` and the
+    equations of motion are ``sum_i m_i J_i^T (J_i ddq + b_i) + ...`` with the
+    velocity-product accelerations ``b_i = -sum_{k<i} l_k w_k^2 e(phi_k) - a_i w_i^2 e(phi_i)``
+    (the rotational Jacobians are constant: no term).  ``J_i^T b_i`` has the components
+    ``b_i`` (toe ``x, y``) and ``sum_{k=j..i} r_ik e_perp(phi_k) . b_i`` (joint ``j``),
+    ``r_ik = l_k`` (``k < i``), ``a_i`` (``k = i``), ``e_perp = (-sin, cos)``.
+
+    Parameters
+    ----------
+    q, dq : (6,) SX
+        ``[x, y, th1, th2, th3, th4]`` [m, rad] and their rates.
+    m, l, a : sequences of 4 float
+        Link masses [kg], lengths [m] and centre-of-mass offsets [m].
+    """
+    phi, w = [], []
+    for i in range(4):
+        phi.append(q[2 + i] + (phi[-1] if phi else 0))
+        w.append(dq[2 + i] + (w[-1] if w else 0))
+    cs = [(ca.cos(p), ca.sin(p)) for p in phi]
+    # centripetal accelerations l_k w_k^2 e_k and a_i w_i^2 e_i
+    bx, by = [], []  # b_i components, times m_i
+    acc_x = acc_y = 0
+    for i in range(4):
+        w2 = w[i] * w[i]
+        bxi = -(acc_x + a[i] * w2 * cs[i][0])
+        byi = -(acc_y + a[i] * w2 * cs[i][1])
+        bx.append(m[i] * bxi)
+        by.append(m[i] * byi)
+        acc_x = acc_x + l[i] * w2 * cs[i][0]
+        acc_y = acc_y + l[i] * w2 * cs[i][1]
+    # T_k = e_perp(phi_k) . sum_{i>=k} r_ik m_i b_i
+    torque = []
+    for k in range(4):
+        sx = a[k] * bx[k] + sum((l[k] * bx[i] for i in range(k + 1, 4)), 0)
+        sy = a[k] * by[k] + sum((l[k] * by[i] for i in range(k + 1, 4)), 0)
+        torque.append(-cs[k][1] * sx + cs[k][0] * sy)
+    joints = [sum(torque[j:], 0) for j in range(4)]
+    return ca.vertcat(sum(bx, 0), sum(by, 0), *joints)
+
+
+def chain_mass(q: ca.SX, m, l, a, J) -> ca.SX:
+    """Mass matrix (6, 6) of one chain in closed form [kg, kg·m, kg·m²].
+
+    A second derivation of the ``M`` of :func:`catjump_opt.model.lagrange.lagrangian_terms`
+    (``sum_i m_i J_i^T J_i + J_i Jw_i^T Jw_i``, ~290 SX instructions per chain), here ~3x
+    fewer: in the absolute coordinates ``z = (x, y, phi_1..phi_4)`` (notation of
+    :func:`chain_bias`) ``M_z[x, x] = M_z[y, y] = sum_i m_i``,
+    ``M_z[x, phi_k] = -S_k sin phi_k``, ``M_z[y, phi_k] = S_k cos phi_k`` with
+    ``S_k = m_k a_k + l_k sum_{i>k} m_i``, ``M_z[phi_k, phi_j] = l_k S_j cos(phi_j - phi_k)``
+    (``k < j``) and ``M_z[phi_k, phi_k] = m_k a_k^2 + l_k^2 sum_{i>k} m_i + J_k``; the relative
+    angles ``phi = L th`` (``L`` lower triangular ones) give ``M = T^T M_z T``, i.e. suffix
+    sums over the angle indices.
+
+    Parameters
+    ----------
+    q : (6,) SX
+        ``[x, y, th1, th2, th3, th4]`` [m, rad].
+    m, l, a, J : sequences of 4 float
+        Link masses [kg], lengths [m], centre-of-mass offsets [m], inertias [kg·m²].
+    """
+    phi = []
+    for i in range(4):
+        phi.append(q[2 + i] + (phi[-1] if phi else 0))
+    c = [ca.cos(p) for p in phi]
+    s = [ca.sin(p) for p in phi]
+    tail = [sum(m[i + 1:], 0.0) for i in range(4)]  # mass beyond link k
+    S = [m[k] * a[k] + l[k] * tail[k] for k in range(4)]
+    mz = [[None] * 4 for _ in range(4)]
+    for k in range(4):
+        mz[k][k] = ca.SX(m[k] * a[k] ** 2 + l[k] ** 2 * tail[k] + J[k])
+        for j in range(k + 1, 4):
+            mz[k][j] = mz[j][k] = l[k] * S[j] * (c[j] * c[k] + s[j] * s[k])
+    zx = [-S[k] * s[k] for k in range(4)]
+    zy = [S[k] * c[k] for k in range(4)]
+
+    def suffix(v):  # suffix sums: entry a is sum_{k>=a} v[k]
+        out = [v[3]]
+        for k in (2, 1, 0):
+            out.insert(0, v[k] + out[0])
+        return out
+
+    rows = [suffix(row) for row in mz]           # sum over the second index
+    cols = [suffix([rows[k][b] for k in range(4)]) for b in range(4)]  # then the first
+    mt = sum(m, 0.0)
+    M = ca.SX.zeros(6, 6)
+    M[0, 0] = M[1, 1] = mt
+    for b, (vx, vy) in enumerate(zip(suffix(zx), suffix(zy), strict=True)):
+        M[0, 2 + b] = M[2 + b, 0] = vx
+        M[1, 2 + b] = M[2 + b, 1] = vy
+        for a_ in range(4):
+            M[2 + a_, 2 + b] = cols[b][a_]
+    return M
+
+
+def mass_sx(model: RobotModel, q: ca.SX) -> ca.SX:
+    """Block-diagonal ``M(q)`` (12, 12) of both chains by :func:`chain_mass` (the model's
+    ``M``)."""
+    blocks = []
+    for chain in ("F", "R"):
+        c = model.params.chain(chain)
+        o = CHAIN_OFFSET[chain]
+        blocks.append(chain_mass(q[o:o + 6], c.m, c.l, c.a, c.J))
+    return ca.diagcat(*blocks)
+
+
+def bias_sx(model: RobotModel, q: ca.SX, dq: ca.SX) -> ca.SX:
+    """``C(q, dq) dq`` (12,) of both chains by :func:`chain_bias` (the model's ``Cdq``)."""
+    parts = []
+    for chain in ("F", "R"):
+        c = model.params.chain(chain)
+        o = CHAIN_OFFSET[chain]
+        parts.append(chain_bias(q[o:o + 6], dq[o:o + 6], c.m, c.l, c.a))
+    return ca.vertcat(*parts)
+
+
 def _rows_sx(model: RobotModel, mode: ContactMode, slide: Slide, q):
     """``(J, A, L)``: full constraint and force rows ``[J_b; J_c]``, ``[J_b; A_c]`` (SX) and
     the contact multiplier map (DM) of a mode with sliding toes."""
@@ -255,9 +383,9 @@ def forward_dynamics_sx(model: RobotModel, mode: ContactMode,
     tau = ca.SX.sym("tau", 6)
     J = _jacobian(model, mode, q)
     f = (ca.DM(model.B) @ tau - ca.DM(model.friction_vector(mode)) * dq
-         - model.Cdq(q, dq) - model.G(q))
+         - bias_sx(model, q, dq) - model.G(q))
     c = ca.vertcat(-model.dJb_dq(q, dq), ca.SX.zeros(J.shape[0] - 3, 1))
-    ddq, lam = kernels(model.M(q), J, f, c)
+    ddq, lam = kernels(mass_sx(model, q), J, f, c)
     return ca.Function(f"fd_sx_{mode.ident}", [q, dq, tau], [ddq, lam[:3], lam[3:]],
                        ["q", "dq", "tau"], ["ddq", "lam_b", "lam_v"], {"cse": True})
 
@@ -269,9 +397,9 @@ def _forward_dynamics_slide(model: RobotModel, mode: ContactMode, kernels: Schur
     tau = ca.SX.sym("tau", 6)
     J, A, L = _rows_sx(model, mode, slide, q)
     f = (ca.DM(model.B) @ tau - ca.DM(model.friction_vector(mode)) * dq
-         - model.Cdq(q, dq) - model.G(q))
+         - bias_sx(model, q, dq) - model.G(q))
     c = ca.vertcat(-model.dJb_dq(q, dq), ca.SX.zeros(J.shape[0] - 3, 1))
-    ddq, lam = kernels.unsymmetric(model.M(q), J, A, f, c)
+    ddq, lam = kernels.unsymmetric(mass_sx(model, q), J, A, f, c)
     return ca.Function(f"fd_sx_{slide_ident(mode, slide)}", [q, dq, tau],
                        [ddq, lam[:3], L @ lam[3:]], ["q", "dq", "tau"],
                        ["ddq", "lam_b", "lam_v"], {"cse": True})
@@ -297,14 +425,14 @@ def impact_sx(model: RobotModel, mode_after: ContactMode,
         q = ca.SX.sym("q", 12)
         dqm = ca.SX.sym("dq_minus", 12)
         J, A, L = _rows_sx(model, mode_after, slide, q)
-        M = model.M(q)
+        M = mass_sx(model, q)
         dqp, Lam = kernels.unsymmetric(M, J, A, M @ dqm, ca.SX.zeros(J.shape[0], 1))
         return ca.Function(f"impact_sx_{slide_ident(mode_after, slide)}", [q, dqm],
                            [dqp, Lam[:3], L @ Lam[3:]], {"cse": True})
     q = ca.SX.sym("q", 12)
     dqm = ca.SX.sym("dq_minus", 12)
     J = _jacobian(model, mode_after, q)
-    M = model.M(q)
+    M = mass_sx(model, q)
     dqp, Lam = kernels(M, J, M @ dqm, ca.SX.zeros(J.shape[0], 1))
     return ca.Function(f"impact_sx_{mode_after.ident}", [q, dqm], [dqp, Lam[:3], Lam[3:]],
                        {"cse": True})
@@ -330,10 +458,10 @@ def projection_sx(model: RobotModel, mode: ContactMode, residual, n_iter: int = 
 
     for _ in range(n_iter):
         J = jac(q)
-        d, _ = kernels(model.M(q), J, ca.SX.zeros(12, 1), -residual(q))
+        d, _ = kernels(mass_sx(model, q), J, ca.SX.zeros(12, 1), -residual(q))
         q = q + d
     J = jac(q)
-    M = model.M(q)
+    M = mass_sx(model, q)
     dq, _ = kernels(M, J, M @ dq, ca.SX.zeros(J.shape[0], 1))
     name = slide_ident(mode, slide) if slide else mode.ident
     return ca.Function(f"project_sx_{name}", [x], [ca.vertcat(q, dq)], {"cse": True})
@@ -364,7 +492,7 @@ def friction_solve_sx(model: RobotModel, mode: ContactMode,
     q = x0[:12]
     dvec = [float(v) for v in model.friction_vector(mode)]
     D = ca.diag(ca.DM(dvec))
-    Mg = model.M(q) + hg * D
+    Mg = mass_sx(model, q) + hg * D
     g = ca.DM(dvec) * (hg * r[12:] + s[12:])
     if slide:
         J, A, _ = _rows_sx(model, mode, slide, q)

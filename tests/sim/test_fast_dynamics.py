@@ -8,7 +8,15 @@ import pytest
 
 from catjump_opt.model.coordinates import build_view
 from catjump_opt.model.robot import build_robot_model
-from catjump_opt.sim.fast_dynamics import chol, chol_solve, forward_dynamics_sx, impact_sx
+from catjump_opt.params import ChainParams, RobotParams
+from catjump_opt.sim.fast_dynamics import (
+    bias_sx,
+    chol,
+    chol_solve,
+    forward_dynamics_sx,
+    impact_sx,
+    mass_sx,
+)
 from catjump_opt.sim.robot import all_contact_modes
 
 
@@ -31,6 +39,36 @@ def test_symbolic_cholesky_solves_spd_systems():
     Lnum, Y = (np.array(v) for v in f(A, B))
     np.testing.assert_allclose(Lnum, np.linalg.cholesky(A), atol=1e-12)
     np.testing.assert_allclose(Y, np.linalg.solve(A, B), atol=1e-12)
+
+
+def _random_chain(rng) -> ChainParams:
+    m = tuple(rng.uniform(0.05, 0.5, 4))
+    l = tuple(rng.uniform(0.05, 0.2, 4))
+    a = tuple(li * rng.uniform(0.1, 0.9) for li in l)
+    return ChainParams(m=m, l=l, a=a, J=tuple(rng.uniform(1e-4, 1e-2, 4)))
+
+
+def test_closed_form_mass_and_bias_equal_the_lagrangian_derivation():
+    # chain_mass / chain_bias (closed forms) against the model's symbolic Lagrangian terms
+    # (J^T J sums and d/dt dT/ddq - dT/dq by automatic differentiation), random chains with
+    # distinct links, random states far from the crouch
+    rng = np.random.default_rng(11)
+    q, dq = ca.SX.sym("q", 12), ca.SX.sym("dq", 12)
+    for _ in range(3):
+        model = build_robot_model(RobotParams(fore=_random_chain(rng), rear=_random_chain(rng)))
+        fast = ca.Function("fast", [q, dq], [mass_sx(model, q), bias_sx(model, q, dq)])
+        for _ in range(4):
+            qn, dqn = rng.uniform(-3, 3, 12), rng.normal(0, 5, 12)
+            M, b = (np.array(v) for v in fast(qn, dqn))
+            np.testing.assert_allclose(M, np.array(model.M(qn)), rtol=0, atol=1e-14)
+            np.testing.assert_allclose(b.ravel(), np.array(model.Cdq(qn, dqn)).ravel(),
+                                       rtol=1e-12, atol=1e-13)
+    # and they are the cheaper expressions (what they are for)
+    n_fast = ca.Function("f", [q, dq], [mass_sx(model, q), bias_sx(model, q, dq)],
+                         {"cse": True}).n_instructions()
+    n_model = ca.Function("m", [q, dq], [model.M(q), model.Cdq(q, dq)],
+                          {"cse": True}).n_instructions()
+    assert n_fast < n_model / 3
 
 
 @pytest.mark.parametrize("mode", all_contact_modes(), ids=lambda m: m.label)

@@ -222,8 +222,10 @@ def test_mass_mismatch_plant_is_simulated(view):
     r_heavy = Simulator(heavy.system, opts).run(x0, "flight", (0.0, 0.2), pd, sched)
     assert len(r_nom.events) >= 1
     assert [e.name for e in r_nom.events] == [e.name for e in r_heavy_scaled.events]
+    # the second event is the hind toe's re-touchdown 0.2 ms after a bounce, approached at
+    # 1.3 mm/s: rounding-level state differences (5e-11 m) move that root by 4e-8 s
     np.testing.assert_allclose([e.t for e in r_nom.events],
-                               [e.t for e in r_heavy_scaled.events], atol=1e-9)
+                               [e.t for e in r_heavy_scaled.events], atol=1e-7)
     np.testing.assert_allclose(r_nom.x_final, r_heavy_scaled.x_final, atol=1e-7)
     assert np.max(np.abs(r_nom.x_final - r_heavy.x_final)) > 1e-3
 
