@@ -138,8 +138,8 @@ def contact_force_sx(ph: PhaseReference, xv: ca.SX, p: ca.SX) -> tuple[ca.SX, ca
     a = ca.SX.sym("a", n)
     bias = view.com_acc(q, dq, ca.SX.zeros(n), p)
     Jc = ca.jacobian(view.com_acc(q, dq, a, p), a)  # constant in a (affine map)
-    h = view.friction(ph.mode)(q, dq, p) - view.Cdq(q, dq, p) - view.G(q, p)
-    M = view.M(q, p)
+    M, b = view.mass_bias(q, dq, p)
+    h = view.friction(ph.mode)(q, dq, p) - b
     sol = chol_solve(chol(M), ca.horzcat(h, view.B(q, p)))
     surface = ph.mode.contacts[0][1]
     frame = ca.DM(np.array([surface_normal(surface), surface_tangent(surface)], dtype=float))

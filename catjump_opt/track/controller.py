@@ -122,9 +122,10 @@ class ContactForce:
         bias_com = view.com_acc(q, dq, zero, p)
         a = ca.SX.sym("a", n)
         Jc = ca.jacobian(view.com_acc(q, dq, a, p), a)
-        h = view.friction(ph.mode)(q, dq, p) - view.Cdq(q, dq, p) - view.G(q, p)
+        M, b = view.mass_bias(q, dq, p)
+        h = view.friction(ph.mode)(q, dq, p) - b
         fn = ca.Function(f"force_terms_{ph.name}", [q, dq, p],
-                         [ca.densify(v) for v in (view.M(q, p), h, view.B(q, p), Jc, bias_com)])
+                         [ca.densify(v) for v in (M, h, view.B(q, p), Jc, bias_com)])
         self.fast = FastCall(fn)
         self.n = n
         self.mass = view.params.mass
@@ -302,8 +303,9 @@ def toe_motion_sx(view, mode, chain: str, qv, dqv, p, point: str = "toe"):
         raise ConfigError("point", f"expected 'toe' or 'ankle', got {point!r}")
     J = ca.jacobian(pos, qv)
     vel = ca.mtimes(J, dqv)
-    h = view.friction(mode)(qv, dqv, p) - view.Cdq(qv, dqv, p) - view.G(qv, p)
-    sol = chol_solve(chol(view.M(qv, p)), ca.horzcat(h, view.B(qv, p)))
+    M, b = view.mass_bias(qv, dqv, p)
+    h = view.friction(mode)(qv, dqv, p) - b
+    sol = chol_solve(chol(M), ca.horzcat(h, view.B(qv, p)))
     a0 = ca.mtimes(J, sol[:, 0]) + ca.jtimes(vel, qv, dqv)
     return pos, vel, a0, ca.mtimes(J, sol[:, 1:])
 

@@ -259,3 +259,19 @@ def test_dalembert_inertial_terms_equal_lagrangian_terms(name):
                + np.array(v.G(qv, p)).ravel())
         dal = np.array(v.inertial(qv, dqv, ddqv, p)).ravel()
         assert np.abs(dal - lag).max() <= 1e-12 * max(1.0, np.abs(lag).max())
+
+
+@pytest.mark.parametrize("name", ["minimal", "pinned_F", "pinned_R"])
+def test_mass_bias_equals_the_lagrangian_mass_matrix_and_bias(name):
+    # the explicit M and C dq + G that compiled controllers take from the d'Alembert form
+    v = build_view(name)
+    qs, dqs, ps = ca.SX.sym("q", v.n), ca.SX.sym("dq", v.n), ca.SX.sym("p", v.n_params)
+    M_sx, b_sx = v.mass_bias(qs, dqs, ps)
+    fn = ca.Function("mb", [qs, dqs, ps], [M_sx, b_sx])
+    p = np.array([0.1, 0.0])[: v.n_params]
+    for _ in range(5):
+        qv, dqv = random_state(v)
+        M, b = (np.array(x) for x in fn(qv, dqv, p))
+        np.testing.assert_allclose(M, np.array(v.M(qv, p)), rtol=0, atol=1e-13)
+        lag = np.array(v.Cdq(qv, dqv, p)).ravel() + np.array(v.G(qv, p)).ravel()
+        assert np.abs(b.ravel() - lag).max() <= 1e-12 * max(1.0, np.abs(lag).max())
