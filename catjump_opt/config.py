@@ -44,6 +44,10 @@ OBJECTIVES = ("effort", "time", "weighted")
 #: Contact of the double stance (both toes on the floor), allowed as the first phase only.
 DOUBLE_STANCE = "F:floor+R:floor"
 TRANSCRIPTIONS = ("hermite-simpson", "radau")
+#: Cold-start stance guesses (``[initial] stance_guess``, :mod:`catjump_opt.jump.guess`):
+#: ``"hermite"`` kinematic cubic interpolation (default), ``"momentum"`` reshaped to satisfy
+#: the unactuated equation of motion and the friction cone (:mod:`jump.stance_guess`).
+STANCE_GUESSES = ("hermite", "momentum")
 
 
 #: Defaults of the start-of-jump settings in ``[initial]`` (see ``jump.problem.start_constraints``).
@@ -441,7 +445,7 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     init = _table(cfg, "initial", "initial")
     _keys(init, {"posture", "rear_toe_x", "direction", "joints", "release_accel",
                  "release_phase_accel",
-                 "min_normal_force", "max_start_accel"}, "initial")
+                 "min_normal_force", "max_start_accel", "stance_guess"}, "initial")
     posture = init.get("posture", "manipulability")
     if posture not in ("manipulability", "joints"):
         raise ConfigError("initial.posture",
@@ -455,6 +459,10 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     direction = [_number(x, f"initial.direction[{i}]") for i, x in enumerate(direction)]
     if math.hypot(*direction) == 0:
         raise ConfigError("initial.direction", "must not be zero")
+    stance_guess = init.get("stance_guess", "hermite")
+    if stance_guess not in STANCE_GUESSES:
+        raise ConfigError("initial.stance_guess",
+                          f"expected one of {STANCE_GUESSES}, got {stance_guess!r}")
     joints = None
     if posture == "joints":
         joints = init.get("joints")
@@ -501,7 +509,7 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
         transcription=tr,
         degree=degree,
         initial={"posture": posture, "rear_toe_x": rear_toe_x, "direction": direction,
-                 "joints": joints,
+                 "joints": joints, "stance_guess": stance_guess,
                  **{k: _number(init.get(k, v), f"initial.{k}", nonneg=True,
                                positive=k == "max_start_accel")
                     for k, v in START_DEFAULTS.items()}},

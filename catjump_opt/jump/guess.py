@@ -180,7 +180,22 @@ def initial_guess(problem: JumpProblem) -> Guess:
             links[f"impact_{pm.name}"] = impulse
         lo_T, hi_T = pm.config.duration
         T = _mid(lo_T, hi_T, 0.2 if k == _first_single(problem) else 0.1)
-        ev = _hermite(qp_a, qp_b, dq_a, dq_b, T)
+        u_of = np.zeros(6)
+        if cfg.initial.get("stance_guess", "hermite") == "momentum":
+            from catjump_opt.jump.stance_guess import fit_stance
+
+            fit = fit_stance(pm, cfg, qp_a, dq_a, qp_b, dq_b, anchor, T,
+                             last=k == len(phases) - 1,
+                             fixed_start=not (k > 0 and phases[k - 1].config.is_flight))
+            T = fit.T
+
+            def ev(s, fit=fit):
+                return fit.evaluate(s)[:3]
+
+            def u_of(s, fit=fit):
+                return fit.evaluate(s)[3]
+        else:
+            ev = _hermite(qp_a, qp_b, dq_a, dq_b, T)
         if f"impact_{pm.name}" in links and cfg.impact_start_forces:  # start accelerations
             links[f"impact_{pm.name}"] = np.concatenate(
                 [links[f"impact_{pm.name}"], ev(0.0)[2] / START_ACCEL_SCALE])
@@ -192,7 +207,7 @@ def initial_guess(problem: JumpProblem) -> Guess:
         def z_of(s, ev=ev):
             return ev(s)[2]
 
-        guesses[pm.name] = PhaseGuess(x=x_of, u=np.zeros(6), z=z_of,
+        guesses[pm.name] = PhaseGuess(x=x_of, u=u_of, z=z_of,
                                       p={"X": float(anchor[0]), "Y": float(anchor[1])}, T=T)
     nt = n_torque_states(cfg)
     if nt:  # torques as states start at zero, their rates too
@@ -207,6 +222,9 @@ def _first_single(problem: JumpProblem) -> int:
 
 def _with_torque_states(g: PhaseGuess, nt: int) -> PhaseGuess:
     x = g.x
+    if callable(g.u) and callable(x):  # torques of the guess (stance_guess = "momentum")
+        return PhaseGuess(x=lambda s, x=x, u=g.u: np.concatenate([x(s), u(s)]),
+                          u=np.zeros(6), z=g.z, p=g.p, T=g.T)
     if not callable(x):
         return PhaseGuess(x=np.concatenate([x, np.zeros(nt)]), u=np.zeros(6), z=g.z, p=g.p,
                           T=g.T)
