@@ -50,6 +50,10 @@ LIFT_OFF_WEIGHT = 3.0
 MOMENT_ARM = 0.1
 #: Weight [s/rad] of a change of the boundary velocities (``inf``: kept exactly).
 VELOCITY_WEIGHT = 0.3
+#: Whether the guess carries the fit's inverse-dynamics torques (else zero, as "hermite").
+GUESS_TORQUES = True
+#: Whether the fit may move the duration within the phase's bounds (else the default).
+FREE_DURATION = True
 
 
 @dataclass(frozen=True)
@@ -230,7 +234,7 @@ def fit_stance(pm, cfg, qp_a, dq_a, qp_b, dq_b, anchor, T0: float, *, last: bool
     fun = ca.Function("stance_res", [w], [R])
     jac = ca.Function("stance_jac", [w], [ca.jacobian(R, w)])
     lo_T, hi_T = pm.config.duration
-    if hi_T - lo_T < 1e-12:  # fixed duration: keep it, fit the shape only
+    if hi_T - lo_T < 1e-12 or not FREE_DURATION:  # fixed duration: fit the shape only
         lo_T = hi_T = T0
     free_start = np.isfinite(velocity_weight) and not fixed_start
     free_end = np.isfinite(velocity_weight) or last
