@@ -40,7 +40,7 @@ import numpy as np
 #: Correction polynomials per coordinate.
 N_MODES = 5
 #: Residual points per stance (uniform in s, ends included).
-N_POINTS = 41
+N_POINTS = 31
 #: Least-squares weights: regularisation of the coefficients [1/rad] and of T (relative).
 REG_COEFF = 1e-2
 REG_DURATION = 1e-2
@@ -51,7 +51,7 @@ MOMENT_ARM = 0.1
 #: Weight [s/rad] of a change of the boundary velocities (``inf``: kept exactly).
 VELOCITY_WEIGHT = 0.3
 #: Whether the guess carries the fit's inverse-dynamics torques (else zero, as "hermite").
-GUESS_TORQUES = True
+GUESS_TORQUES = False
 #: Whether the fit may move the duration within the phase's bounds (else the default).
 FREE_DURATION = True
 
@@ -131,7 +131,7 @@ def build_stance_functions(pm, n_modes: int = N_MODES):
                        [q, dq, ddq, tau, r[0], f])
 
 
-def _levenberg_marquardt(fun, jac, w0, lb, ub, max_iter: int = 100):
+def _levenberg_marquardt(fun, jac, w0, lb, ub, max_iter: int = 60):
     """Bounded Levenberg-Marquardt (bounds by projection) for a small dense problem."""
     w = np.clip(np.asarray(w0, dtype=float), lb, ub)
     r = fun(w)
@@ -214,25 +214,41 @@ def fit_stance(pm, cfg, qp_a, dq_a, qp_b, dq_b, anchor, T0: float, *, last: bool
     sp = ca.SX.sym("s")
     q, _, _, tau, r0, f = traj(sp, T, c, qa, qb, va + dva, vb + dvb, an)
     fn, ft = ca.dot(nrm, f), ca.dot(tan, f)
+    wv_end = 0.1 * velocity_weight if last else velocity_weight
     point = ca.vertcat(
         r0 / (weight * MOMENT_ARM),
         ca.fmin(0, ca.vertcat(fn, mu * fn - ft, mu * fn + ft)) / weight,
         ca.fmax(0, q[fin] - qub[fin]) + ca.fmin(0, q[fin] - qlb[fin]),
         ca.fmax(0, ca.fabs(tau) - cfg.tau_max) / cfg.tau_max)
-    point_f = ca.Function("stance_point", [sp, w], [point])
-    res = [ca.vec(point_f.map(n_points)(ca.DM(np.linspace(0.0, 1.0, n_points)).T,
-                                        ca.repmat(w, 1, n_points)))]
-    if not last:
-        res.append(LIFT_OFF_WEIGHT * ca.substitute(f, sp, 1.0) / weight)
-    res.append(REG_COEFF * c)
-    res.append(REG_DURATION * (T - T0) / T0)
-    wv_end = 0.1 * velocity_weight if last else velocity_weight
-    if np.isfinite(velocity_weight):
-        res.append(velocity_weight * dva)
-        res.append(wv_end * dvb)
-    R = ca.vertcat(*res)
-    fun = ca.Function("stance_res", [w], [R])
-    jac = ca.Function("stance_jac", [w], [ca.jacobian(R, w)])
+    if not last:  # the toe force at lift-off, appended to the last point's rows
+        point = ca.vertcat(point, LIFT_OFF_WEIGHT * f / weight)
+    # residual and Jacobian per point as SX, evaluated over the points by a map (no MX AD)
+    point_f = ca.Function("stance_point", [sp, w], [point, ca.jacobian(point, w)])
+    n_row = point.numel() - (0 if last else 2)
+    mapped = point_f.map(n_points)
+    S = ca.DM(np.linspace(0.0, 1.0, n_points)).T
+    reg_rows = np.concatenate([
+        np.zeros(1), np.full(nc, REG_COEFF),
+        np.full(n, velocity_weight if np.isfinite(velocity_weight) else 0.0),
+        np.full(n, wv_end if np.isfinite(velocity_weight) else 0.0)])
+
+    def evaluate_all(v):
+        P, JP = mapped(S, ca.repmat(ca.DM(v), 1, n_points))
+        P = np.array(P)
+        # JP is [J(s_0), J(s_1), ...] side by side: (point, row, variable)
+        JP = np.array(JP).reshape(P.shape[0], len(v), n_points, order="F").transpose(2, 0, 1)
+        rows = [P[:n_row, :].T.ravel()]
+        jrows = [JP[:, :n_row, :].reshape(-1, len(v))]
+        if not last:
+            rows.append(P[n_row:, -1])
+            jrows.append(JP[-1, n_row:, :])
+        rT = REG_DURATION * (v[0] - T0) / T0
+        jT = np.zeros((1, len(v)))
+        jT[0, 0] = REG_DURATION / T0
+        rows += [reg_rows * v, [rT]]
+        jrows += [np.diag(reg_rows), jT]
+        return np.concatenate(rows), np.vstack(jrows)
+
     lo_T, hi_T = pm.config.duration
     if hi_T - lo_T < 1e-12 or not FREE_DURATION:  # fixed duration: fit the shape only
         lo_T = hi_T = T0
@@ -244,8 +260,16 @@ def fit_stance(pm, cfg, qp_a, dq_a, qp_b, dq_b, anchor, T0: float, *, last: bool
     ub_w = np.concatenate([[hi_T], np.full(nc, np.inf), inf if free_start else zero,
                            inf if free_end else zero])
     w0 = np.concatenate([[T0], np.zeros(nc + 2 * n)])
-    wopt = _levenberg_marquardt(lambda v: np.array(fun(v)).ravel(),
-                                lambda v: np.array(jac(v)), w0, lb_w, ub_w)
+    memo: dict = {}
+
+    def cached(v):
+        key = v.tobytes()
+        if key not in memo:
+            memo.clear()
+            memo[key] = evaluate_all(v)
+        return memo[key]
+
+    wopt = _levenberg_marquardt(lambda v: cached(v)[0], lambda v: cached(v)[1], w0, lb_w, ub_w)
 
     def stats(wv):
         r0s, cones = [], []
