@@ -13,7 +13,9 @@
    toes.  Cubic Hermite interpolation in the stance's pinned coordinates between its
    touchdown pose, with the post-impact velocity that the impact map gives for the arriving
    flight's velocity, and its lift-off pose, with the velocity closest (least squares) to the
-   next flight's start velocity.
+   next flight's start velocity.  With ``[initial] stance_guess = "momentum"`` each single
+   stance is then reshaped (:mod:`catjump_opt.jump.stance_guess`) to obey its unactuated
+   equation of motion (the angular-momentum balance about the toe) and its friction cone.
 4. Torques start at zero; accelerations are the derivatives of the interpolated velocities;
    impulses are those of the impact map.
 """

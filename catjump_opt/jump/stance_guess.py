@@ -26,8 +26,18 @@ exact Jacobian from CasADi) of
 * the violation of the joint and torque limits,
 * a small regularisation of ``c`` and of ``T`` toward the default duration.
 
-The torques then follow exactly from the actuated rows (``B`` of a pinned view is a
-permutation on rows 1..6), the accelerations are the analytic second derivatives.
+The boundary velocities may move too, penalised by :data:`VELOCITY_WEIGHT` (the start
+velocity of a stance that does not begin with an impact is kept: the push starts at rest in
+the fixed crouch): with them fixed the balance cannot be met (the angular momenta at touchdown
+and lift-off, set by the flights, do not differ by the gravity impulse of any admissible
+duration), and the violation then sits in the lift-off and impact links instead (a few rows).
+The accelerations are the analytic second derivatives.  The torques of the actuated rows
+(``B`` of a pinned view is a permutation on rows 1..6) are computed and kept inside the torque
+limits by the fit, but the guess starts them at zero like the Hermite guess unless
+:data:`GUESS_TORQUES` (measured: with them, 633 instead of 151 iterations on the wall jump).
+
+Measured (docs/performance.md, "sixth round"): it does not reach the cold-start target and
+is not the default.
 """
 
 from __future__ import annotations
