@@ -184,7 +184,6 @@ def initial_guess(problem: JumpProblem) -> Guess:
         T = _mid(lo_T, hi_T, 0.2 if k == _first_single(problem) else 0.1)
         u_of = np.zeros(6)
         if cfg.initial.get("stance_guess", "hermite") == "momentum":
-            from catjump_opt.jump import stance_guess
             from catjump_opt.jump.stance_guess import fit_stance
 
             fit = fit_stance(pm, cfg, qp_a, dq_a, qp_b, dq_b, anchor, T,
@@ -195,9 +194,6 @@ def initial_guess(problem: JumpProblem) -> Guess:
             def ev(s, fit=fit):
                 return fit.evaluate(s)[:3]
 
-            if stance_guess.GUESS_TORQUES:
-                def u_of(s, fit=fit):
-                    return fit.evaluate(s)[3]
         else:
             ev = _hermite(qp_a, qp_b, dq_a, dq_b, T)
         if f"impact_{pm.name}" in links and cfg.impact_start_forces:  # start accelerations

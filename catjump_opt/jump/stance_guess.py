@@ -16,8 +16,9 @@ This module reshapes each single-toe stance guess so that it (nearly) does::
 ``H`` the Hermite cubic of the default guess.  The corrections keep the end positions and
 velocities (so the impact and lift-off links of the neighbouring flights are unchanged) but
 change the accelerations everywhere.  The coefficients ``c`` (7 x K) and the duration ``T``
-(within the phase's bounds) are the least-squares solution (:func:`scipy.optimize.least_squares`,
-exact Jacobian from CasADi) of
+(within the phase's bounds) are the least-squares solution (a small bounded
+Levenberg-Marquardt iteration, :func:`_levenberg_marquardt`, exact Jacobian from CasADi; scipy's
+``least_squares`` spent most of its time in threaded SVDs on two cores) of
 
 * the unactuated equation-of-motion row at ``N`` points (in units of ``m g`` x 0.1 m),
 * the violation of the normal-force and friction-cone rows (units of ``m g``),
@@ -33,8 +34,8 @@ and lift-off, set by the flights, do not differ by the gravity impulse of any ad
 duration), and the violation then sits in the lift-off and impact links instead (a few rows).
 The accelerations are the analytic second derivatives.  The torques of the actuated rows
 (``B`` of a pinned view is a permutation on rows 1..6) are computed and kept inside the torque
-limits by the fit, but the guess starts them at zero like the Hermite guess unless
-:data:`GUESS_TORQUES` (measured: with them, 633 instead of 151 iterations on the wall jump).
+limits by the fit, but the guess starts them at zero like the Hermite guess (measured: with
+the fitted torques, 633 instead of 158 iterations on the wall jump).
 
 Measured (docs/performance.md, "sixth round"): it does not reach the cold-start target and
 is not the default.
@@ -60,10 +61,6 @@ LIFT_OFF_WEIGHT = 3.0
 MOMENT_ARM = 0.1
 #: Weight [s/rad] of a change of the boundary velocities (``inf``: kept exactly).
 VELOCITY_WEIGHT = 0.3
-#: Whether the guess carries the fit's inverse-dynamics torques (else zero, as "hermite").
-GUESS_TORQUES = False
-#: Whether the fit may move the duration within the phase's bounds (else the default).
-FREE_DURATION = True
 
 
 @dataclass(frozen=True)
@@ -260,7 +257,7 @@ def fit_stance(pm, cfg, qp_a, dq_a, qp_b, dq_b, anchor, T0: float, *, last: bool
         return np.concatenate(rows), np.vstack(jrows)
 
     lo_T, hi_T = pm.config.duration
-    if hi_T - lo_T < 1e-12 or not FREE_DURATION:  # fixed duration: fit the shape only
+    if hi_T - lo_T < 1e-12:  # fixed duration: fit the shape only
         lo_T = hi_T = T0
     free_start = np.isfinite(velocity_weight) and not fixed_start
     free_end = np.isfinite(velocity_weight) or last
