@@ -4,7 +4,8 @@
 segments are the simulator's contiguous mode runs, named by the mode label (``flight``,
 ``R:floor``, ...; a label seen again gets ``#2``, ``#3``), every row has ``knot = 0``.
 Accelerations and toe forces are those of the simulated plant (its own constrained dynamics
-with the applied torque, disturbance included).
+with the applied torque, disturbance included; a sliding toe's force lies on its friction cone,
+``|f_t| = mu f_n``, as the Coulomb plant of ``RunSettings.sliding`` has it).
 """
 
 from __future__ import annotations
@@ -27,24 +28,19 @@ def simulation_trajectory(result: SimResult, hybrid: RobotHybrid
     ends = starts[1:] + [len(labels)]
     seen: dict[str, int] = {}
     segs, contacts = [], {}
-    fd_cache: dict[str, object] = {}
     for a, b in zip(starts, ends, strict=True):
         label = labels[a]
         seen[label] = seen.get(label, 0) + 1
         name = label if seen[label] == 1 else f"{label}#{seen[label]}"
         cm = hybrid.contact_mode(label)
-        if label not in fd_cache:
-            fd_cache[label] = hybrid.model.forward_dynamics(cm)
-        fd = fd_cache[label]
         X = result.x[a:b]
         U = result.u[a:b]
         n = b - a
         DDQ = np.zeros((n, 12))
         F = np.zeros((n, 4))
         for i in range(n):
-            out = fd(X[i, :12], X[i, 12:], U[i])
-            DDQ[i] = np.array(out[0]).ravel()
-            lam_v = np.array(out[2]).ravel()
+            # the plant's dynamics of this mode, sliding toes included (label with slide tags)
+            DDQ[i], lam_v = hybrid.forward_dynamics(X[i], U[i], label)
             for j, (chain, _) in enumerate(cm.contacts):
                 o = 0 if chain == "F" else 2
                 F[i, o: o + 2] = -lam_v[2 * j: 2 * j + 2]  # world force on the toe

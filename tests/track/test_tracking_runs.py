@@ -211,3 +211,23 @@ def test_sliding_plant_slides_on_the_roof_without_moving_the_phases(synthetic_ru
     np.testing.assert_allclose([e.t for e in a.events], [e.t for e in b.events], atol=1e-9)
     np.testing.assert_allclose(a.x, b.x, atol=1e-9)
     assert runs[False].controller.switch_times[0][0] == "land"
+
+
+def test_simulation_csv_reports_the_sliding_plant_forces(synthetic_run, tmp_path):
+    # the fore toe lands sliding on the roof (test above): in that segment the CSV's toe force
+    # is the Coulomb plant's, on the friction cone |f_t| = mu f_n (mu = 1; roof: t = x, n = y),
+    # and the accelerations are the sliding mode's (the no-slip ones would pin the toe)
+    from catjump_opt.track.runner import RunSettings
+
+    s = TrackSession.load(synthetic_run, settings=RunSettings(sliding=True))
+    run = s.run("tvlqr", PlantSpec(mass_error=0.1, seed=3))
+    table = read_trajectory_csv(s.write_simulation(tmp_path / "simulation.csv", run))
+    sliding = [n for n in table.phases() if "~" in n]
+    assert sliding
+    phase = np.array(table.phase)
+    for name in sliding:
+        rows = phase == name
+        f = table.matrix(["f_F_x", "f_F_y"])[rows]
+        assert np.all(f[:, 1] > 0)
+        np.testing.assert_allclose(np.abs(f[:, 0]), f[:, 1], rtol=1e-9)
+        assert np.max(np.abs(table["dd_x_F"][rows])) > 1e-3  # the toe accelerates along x
