@@ -7,6 +7,8 @@ Config (all tables optional except where noted; unknown keys are refused)::
     reference = "runs/jump"   # run folder, needed by open-loop / tvlqr
     start_phase = "kick"      # optional: follow the reference from this phase
     max_step = 5e-4           # s, RK4 step
+    sliding = false           # true: Coulomb sliding contacts in the plant (a toe whose
+                              # no-slip force or impulse leaves the friction cone slides)
 
     [initial]
     state = "crouch"          # "crouch" (default crouch, both toes on the floor, at rest),
@@ -81,6 +83,7 @@ class SimulateConfig:
     disturbance_seed: int
     mass_error: float
     mismatch_seed: int
+    sliding: bool
     robot: RobotParams
     env: Environment
 
@@ -125,7 +128,10 @@ def parse_simulate_config(cfg: Mapping[str, Any], base: Path | None = None) -> S
     _keys(cfg, {"simulate", "initial", "controller", "disturbance", "mismatch", "robot",
                 "environment"}, "")
     sim = _table(cfg, "simulate")
-    _keys(sim, {"duration", "reference", "start_phase", "max_step"}, "simulate")
+    _keys(sim, {"duration", "reference", "start_phase", "max_step", "sliding"}, "simulate")
+    sliding = sim.get("sliding", False)
+    if not isinstance(sliding, bool):
+        raise ConfigError("simulate.sliding", f"expected true or false, got {sliding!r}")
     ini = _table(cfg, "initial")
     _keys(ini, {"state", "q", "dq", "mode"}, "initial")
     ctl = _table(cfg, "controller")
@@ -187,6 +193,7 @@ def parse_simulate_config(cfg: Mapping[str, Any], base: Path | None = None) -> S
         disturbance_seed=_int(dis.get("seed", 0), "disturbance.seed"),
         mass_error=_num(mis.get("mass_error", 0.0), "mismatch.mass_error", 0.0),
         mismatch_seed=_int(mis.get("seed", 0), "mismatch.seed"),
+        sliding=sliding,
         robot=robot_from_table(cfg.get("robot"), "robot") if "robot" in cfg else RobotParams(),
         env=environment_from_table(cfg.get("environment"), "environment")
         if "environment" in cfg else Environment(),
@@ -249,7 +256,7 @@ def run_simulate(cfg: SimulateConfig):
     nominal = ref.params if ref is not None else cfg.robot
     env = ref.env if ref is not None else cfg.env
     plant = PlantSpec(mass_error=cfg.mass_error, seed=cfg.mismatch_seed)
-    hy = build_robot_hybrid(plant.params(nominal), env)
+    hy = build_robot_hybrid(plant.params(nominal), env, sliding=cfg.sliding)
     if cfg.state == "crouch":
         x0, mode = crouch_state(nominal, env), "F:floor+R:floor"
     elif cfg.state == "reference":

@@ -58,3 +58,25 @@ def test_bad_config_file_exits_2(tmp_path, capsys):
     cfg.write_text('[simulate]\nduration = 0.1\n[initial]\nstate = "lying"\n')
     assert main(["simulate", str(cfg), "--out", str(tmp_path / "o")]) == 2
     assert "initial.state" in capsys.readouterr().err
+
+
+def test_sliding_plant_lets_the_unpowered_crouch_slip(tmp_path):
+    # the crouch without torques on a floor with mu = 0.05: the no-slip plant holds both toes
+    # (its contact forces may leave the cone), the Coulomb plant lets them slide apart
+    reps = {}
+    for sliding in ("false", "true"):
+        cfg = tmp_path / f"z_{sliding}.toml"
+        cfg.write_text(f'[simulate]\nduration = 0.1\nsliding = {sliding}\n[controller]\n'
+                       'kind = "zero"\n[environment]\nmu = 0.05\n')
+        assert main(["simulate", str(cfg), "--out", str(tmp_path / sliding)]) == 0
+        reps[sliding] = json.loads((tmp_path / sliding / "simulation.json").read_text())
+    assert reps["false"]["final_mode"] == "F:floor+R:floor" and reps["false"]["events"] == []
+    assert reps["true"]["final_mode"] == "F:floor~right+R:floor~left"
+    sim = read_trajectory_csv(tmp_path / "true" / "simulation.csv")
+    assert sim["x_F"][-1] > sim["x_F"][0] and sim["x_R"][-1] < sim["x_R"][0]
+
+
+def test_sliding_key_must_be_a_boolean():
+    with pytest.raises(ConfigError) as e:
+        parse_simulate_config({"simulate": {"duration": 0.1, "sliding": "yes"}})
+    assert "simulate.sliding" in str(e.value)
