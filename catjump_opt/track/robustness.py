@@ -8,12 +8,14 @@ judged on its last trial.  Run from ``catjump track RUN --robustness N`` (long: 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from catjump_opt.control.trial_ilc import ILCOptions
 from catjump_opt.track.plant import PlantSpec
+from catjump_opt.track.runner import make_simulator
 
 
 def robustness_table(session, levels: Sequence[tuple[float, float]], seeds: Sequence[int],
@@ -21,14 +23,17 @@ def robustness_table(session, levels: Sequence[tuple[float, float]], seeds: Sequ
                      progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
     """Rows ``{mass_error, disturbance, controller, runs, success_rate, landing_error_*}``."""
     ilc = ilc or ILCOptions(trials=5)
+    fast = replace(session, settings=replace(session.settings, warm_run=False))
     rows = []
     for mass_error, dist in levels:
         per: dict[str, list[dict]] = {"open-loop": [], "tvlqr": [], "tvlqr+ilc": []}
         for s in seeds:
             plant = PlantSpec(mass_error=mass_error, disturbance=dist, noise=noise, seed=int(s))
-            per["open-loop"].append(session.run("open-loop", plant).metrics.to_dict())
-            per["tvlqr"].append(session.run("tvlqr", plant).metrics.to_dict())
-            hist, last = session.ilc(plant, ilc)
+            # one plant per seed, built once for the three controllers; no untimed warm runs
+            sim = make_simulator(session.reference, plant, fast.settings)
+            per["open-loop"].append(fast.run("open-loop", plant, simulator=sim).metrics.to_dict())
+            per["tvlqr"].append(fast.run("tvlqr", plant, simulator=sim).metrics.to_dict())
+            hist, last = fast.ilc(plant, ilc, simulator=sim)
             m = last.metrics.to_dict()
             m["criterion"] = hist.criterion
             per["tvlqr+ilc"].append(m)

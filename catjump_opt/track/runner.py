@@ -109,10 +109,15 @@ class RunSettings:
         Steps per simulator call with a compiled controller (``RunOptions.batch``).
     warm_run : bool
         Simulate the run once untimed before the timed one (with a fresh controller object
-        and disturbance; the result is identical), so the realtime factor measures the
-        simulation and not first-call costs (page faults of compiled code, lazily initialised
-        Functions of the impact maps, modes met off the reference).  Costs one more
-        simulation (a few ms compiled).
+        and disturbance; the result is identical), after building and calling once the batch
+        Functions of every (phase mode, phase law) pair (:func:`~catjump_opt.track.compiled.
+        warm_up`), so the realtime factor measures the simulation and not first-call costs
+        (page faults of compiled code, lazily initialised Functions of the impact maps, modes
+        met off the reference).  Costs one more simulation (a few ms compiled, ~0.5 s in
+        CasADi's virtual machine) and the warm-up (~0.6 s without JIT).  ``False`` (the
+        Monte Carlo runs of :meth:`TrackSession.monte_carlo` and :func:`run_task`, where every
+        seed is a new plant and the per-run speed is not the figure): the same result, the
+        realtime factor then includes those first-call costs.
     sliding : bool
         Coulomb sliding contacts in the plant (``build_robot_hybrid(sliding=True)``): a toe
         whose no-slip force or impulse leaves the friction cone slides instead of stopping
@@ -330,7 +335,7 @@ def run_tracking(reference: Reference, controller: str, plant: PlantSpec,
         ctrl_laws = ctrl.law
     for ph in reference.phases:
         sim.runtime(ph.label)
-    if settings.compiled:
+    if settings.compiled and settings.warm_run:
         from catjump_opt.track.compiled import warm_up
 
         warm_up(sim, ctrl, reference, settings.batch, settings.step)

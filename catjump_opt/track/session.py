@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from catjump_opt.control.trial_ilc import ILCHistory, ILCOptions, run_ilc
@@ -78,14 +78,20 @@ class TrackSession:
         return run_tracking(reference or self.reference, controller, plant, self.policy,
                             self.settings, simulator, laws=self.laws(controller, reference))
 
-    def ilc(self, plant: PlantSpec, options: ILCOptions | None = None
+    def ilc(self, plant: PlantSpec, options: ILCOptions | None = None, simulator=None
             ) -> tuple[ILCHistory, TrackRun]:
-        """TVLQR + trial-to-trial learning on one plant; returns the history and the last run."""
-        simulator = make_simulator(self.reference, plant, self.settings)
+        """TVLQR + trial-to-trial learning on one plant; returns the history and the last run.
+
+        The trials share one simulator of ``plant`` (``simulator``, from :func:`make_simulator`
+        of this plant, or built here) and skip the untimed warm run (``RunSettings.warm_run``:
+        the same results; from the second trial on the compiled pieces are warm anyway).
+        """
+        simulator = simulator or make_simulator(self.reference, plant, self.settings)
+        fast = replace(self, settings=replace(self.settings, warm_run=False))
         last: list[TrackRun] = []
 
         def trial(ref: Reference):
-            r = self.run("ilc", plant, ref, simulator)
+            r = fast.run("ilc", plant, ref, simulator)
             last[:] = [r]
             pe = r.controller.phase_errors()
             return tracking_criterion(pe), pe, r.metrics.to_dict()
@@ -96,11 +102,14 @@ class TrackSession:
     def monte_carlo(self, controller: str, plant: PlantSpec, seeds: Iterable[int],
                     executor=None) -> tuple[list[dict], float]:
         """Seeded runs (``plant`` with each seed) through ``executor`` (serial by default)."""
+        settings = replace(self.settings, warm_run=False)  # each seed is a new plant
         tasks = [MonteCarloTask(self.reference.run_dir, controller, plant.with_seed(s),
-                                self.weights, self.settings, self.start_phase) for s in seeds]
+                                self.weights, settings, self.start_phase) for s in seeds]
         if executor is None:
             def fn(task: MonteCarloTask) -> dict:
-                return self.run(task.controller, task.plant).metrics.to_dict()
+                return run_tracking(self.reference, task.controller, task.plant, self.policy,
+                                    task.settings, laws=self.laws(task.controller)
+                                    ).metrics.to_dict()
             return monte_carlo(tasks, fn)
         return monte_carlo(tasks, run_task, executor)
 

@@ -159,3 +159,25 @@ def test_compiled_equals_python_from_the_kick_of_a_solved_jump(tmp_path_factory)
                     for c in (False, True)}
             assert len(runs[False].result.events) >= 2  # lift-off and touchdown
             assert_same_run(runs[False], runs[True])
+
+
+def test_runs_without_warm_run_on_a_shared_simulator_are_the_same(synthetic_run):
+    # what Monte Carlo and the robustness table do: no untimed warm run/warm-up, and one
+    # plant simulator per seed shared by the controllers and the ILC trials
+    from catjump_opt.track.runner import make_simulator
+
+    s = TrackSession.load(synthetic_run)
+    assert s.settings.warm_run
+    fast = dataclasses.replace(s, settings=dataclasses.replace(s.settings, warm_run=False))
+    sim = make_simulator(s.reference, PLANT, fast.settings)
+    ref_open, ref_lqr = s.run("open-loop", PLANT), s.run("tvlqr", PLANT)
+    assert_same_run(ref_open, fast.run("open-loop", PLANT, simulator=sim), tol=1e-12)
+    assert_same_run(ref_lqr, fast.run("tvlqr", PLANT, simulator=sim), tol=1e-12)
+    h_own, _ = s.ilc(PLANT, ILCOptions(trials=2))
+    h_shared, last = fast.ilc(PLANT, ILCOptions(trials=2), simulator=sim)
+    np.testing.assert_allclose(h_shared.criterion, h_own.criterion, rtol=1e-12)
+    assert last.metrics.error is None
+    rows, _ = s.monte_carlo("tvlqr", PLANT, [PLANT.seed])
+    assert rows[0]["landed"] == ref_lqr.metrics.landed
+    assert rows[0]["landing_error_m"] == pytest.approx(ref_lqr.metrics.landing_error_m,
+                                                       abs=1e-12)
