@@ -10,7 +10,10 @@ Functions, so the simulator integrates whole batches of steps per call.
   the least-norm safeguard (the contact force is affine in ``tau``; same Newton-law formula as
   :class:`~catjump_opt.track.controller.ContactForce`, with a symbolic Cholesky solve; floor,
   friction cone and toe guards as in the Python tracker, the small QPs by the same candidates
-  chosen with ``if_else``) and the saturation.  A stance followed by a flight carries the
+  chosen with ``if_else``) and the saturation.  Where toe guards act, the QP over the guard
+  rows is evaluated only when a row is violated, and a flight's release guards only in its
+  first ``release_guard_time`` (short-circuit conditionals; :func:`_guarded_core`,
+  :func:`_switch_on_time`).  A stance followed by a flight carries the
   flight's law for ``s > duration`` (short-circuit ``if_else``), as the Python tracker does.
   The phase logic stays in Python
   (:class:`~catjump_opt.sim.control.SwitchedController`): at its first call after an event the
@@ -85,7 +88,10 @@ def _compiled(fn: ca.Function, sym, jit_dir: str | None, opts: dict) -> ca.Funct
 
 
 def _jit(fn: ca.Function, jit_dir: str | None) -> ca.Function:
-    """An SX Function rebuilt JIT-compiled."""
+    """An SX Function (or an MX one, as a whole: :func:`_switch_on_time`) rebuilt
+    JIT-compiled."""
+    if fn.is_a("MXFunction"):
+        return _jit_mx(fn, jit_dir)
     return _compiled(fn, ca.SX.sym, jit_dir, {"cse": True})
 
 
@@ -192,17 +198,26 @@ def cone_correction_sx(f: ca.SX, Bf: ca.SX, f_min: float, mu: float | None
     return ca.if_else(active, ca.mtimes(Bf.T, w_best), ca.SX.zeros(6)), active
 
 
+def _halfspace_residuals_sx(A: ca.SX, b: ca.SX, u: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """``(row norms, normalised residuals (A u - b) / norms, feasible)`` of
+    :func:`halfspace_correction_sx` (``feasible``: every row met to ``GUARD_TOL``, where the
+    correction is zero)."""
+    m = A.shape[0]
+    nrm = ca.vertcat(*[ca.fmax(ca.norm_2(A[i, :]), ROW_EPS) for i in range(m)])
+    r = (ca.mtimes(A, u) - b) / nrm
+    feasible = ca.SX(1)
+    for i in range(m):
+        feasible = ca.logic_and(feasible, r[i] >= -GUARD_TOL)
+    return nrm, r, feasible
+
+
 def halfspace_correction_sx(A: ca.SX, b: ca.SX, u: ca.SX) -> tuple[ca.SX, ca.SX]:
     """``(du (6), active)``: :func:`~catjump_opt.track.controller.halfspace_correction` in SX
     (the same subsets in the same order, symbolic Cholesky solves, chosen by ``if_else``; a
     rank-deficient subset gives NaN, which no comparison accepts)."""
     m = A.shape[0]
-    nrm = ca.vertcat(*[ca.fmax(ca.norm_2(A[i, :]), ROW_EPS) for i in range(m)])
+    nrm, r, feasible = _halfspace_residuals_sx(A, b, u)
     An = ca.vertcat(*[A[i, :] / nrm[i] for i in range(m)])
-    r = (ca.mtimes(A, u) - b) / nrm
-    feasible = ca.SX(1)
-    for i in range(m):
-        feasible = ca.logic_and(feasible, r[i] >= -GUARD_TOL)
     best, d_best, found = ca.SX(math.inf), ca.SX.zeros(6), ca.SX(0)
     for k in range(1, min(m, 6) + 1):
         for S in itertools.combinations(range(m), k):
@@ -232,12 +247,13 @@ def _guard_row_sx(g: ToeGuard, pos, vel, a0, A) -> tuple[ca.SX, ca.SX]:
     return a, -(ca.dot(n, a0) + 2.0 * g.rate * ca.dot(n, vel) + g.rate ** 2 * h)
 
 
-def _guarded_sx(ph: PhaseReference, xv: ca.SX, p: ca.SX, u: ca.SX, s: ca.SX,
-                options: TrackerOptions, mu: float | None, guards: tuple,
-                safeguard: bool, xr: ca.SX, ur: ca.SX) -> tuple[ca.SX, ca.SX]:
-    """``(u corrected, active)`` of a phase with toe guards: the guard rows (relaxed by the
+def _guard_rows_sx(ph: PhaseReference, xv: ca.SX, p: ca.SX, s: ca.SX,
+                   options: TrackerOptions, mu: float | None, guards: tuple,
+                   safeguard: bool, xr: ca.SX, ur: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """``(A (m x 6), b (m), on)``: the half-spaces ``A u >= b`` of a phase with toe guards,
+    solved as one :func:`halfspace_correction_sx` — the guard rows (relaxed by the
     reference's own violation at ``xr, ur``, ``controller.relaxed_bound``; and, in the
-    landing, the contact-force rows) in one :func:`halfspace_correction_sx`."""
+    landing, the contact-force rows) — and whether they act at phase time ``s``."""
     n = ph.view.n
     fns = guard_motions(ph, guards)
     motion = {key: m.fn(xv[:n], xv[n:], p) for key, m in fns.items()}
@@ -254,10 +270,8 @@ def _guarded_sx(ph: PhaseReference, xv: ca.SX, p: ca.SX, u: ca.SX, s: ca.SX,
         C = ca.DM(cone_normals(mu))
         e = ca.DM([float(options.min_normal_force)] + ([0.0, 0.0] if mu is not None else []))
         A, b = ca.vertcat(ca.mtimes(C, Bf), A), ca.vertcat(e - ca.mtimes(C, f0), b)
-    du, active = halfspace_correction_sx(A, b, u)
     on = ca.SX(1) if not ph.is_flight else s < options.release_guard_time
-    sg = ca.logic_and(on, active)
-    return ca.if_else(sg, u + du, u), sg
+    return A, b, on
 
 
 def _safeguard_sx(ph: PhaseReference, xv: ca.SX, p: ca.SX, u: ca.SX, s: ca.SX, last: bool,
@@ -291,7 +305,8 @@ def _safeguard_sx(ph: PhaseReference, xv: ca.SX, p: ca.SX, u: ca.SX, s: ca.SX, l
 def phase_core(ph: PhaseReference, feedback: bool, safeguard: bool, last: bool,
                options: TrackerOptions, tau_max: float, mu: float | None = None,
                guards: tuple = ()) -> ca.Function:
-    """SX law of one phase given the two grid rows around ``s``.
+    """The law of one phase given the two grid rows around ``s`` (an SX Function; with toe
+    guards an MX one joining SX pieces, see :func:`_guarded_core`, :func:`_switch_on_time`).
 
     ``(s, x, x_k, x_k1, u_k, u_k1, s_k, s_k1, K_k) -> (u, dx (NDX), u_ref, saturated,
     safeguard)`` with ``K_k`` the gain (6, 2n) column-major (ignored without feedback).
@@ -314,19 +329,73 @@ def phase_core(ph: PhaseReference, feedback: bool, safeguard: bool, last: bool,
     ur = (1 - w) * uk + w * uk1
     dx = xv - xr
     u = ur - ca.mtimes(ca.reshape(Kk, 6, n2), dx) if feedback else ur
-    sg = ca.SX(0)
-    u_base = ur  # logged as u_ref: the feedback u_fb = u - u_ref is measured from it
-    if guards:
-        u_law = u
-        u, sg = _guarded_sx(ph, xv, p, u, s, options, mu, guards, safeguard, xr, ur)
-        u_base = ur + (u - u_law)  # a guard correction is not learned by ILC
-    elif safeguard:
-        u, sg = _safeguard_sx(ph, xv, p, u, s, last, options, mu)
-    sat = ca.mmax(ca.fabs(u)) > tau_max
-    u = ca.fmin(ca.fmax(u, -tau_max), tau_max)
+    ins = [s, x, xk, xk1, uk, uk1, sk, sk1, Kk]
     dxp = ca.vertcat(dx, ca.SX.zeros(NDX - n2))
-    return ca.Function(f"core_{ph.name}", [s, x, xk, xk1, uk, uk1, sk, sk1, Kk],
-                       [u, dxp, u_base, sat, sg], {"cse": True})
+    if guards:
+        core = _guarded_core(ph, ins, u, ur, dxp, tau_max,
+                             *_guard_rows_sx(ph, xv, p, s, options, mu, guards, safeguard,
+                                             xr, ur))
+    else:
+        sg = ca.SX(0)
+        if safeguard:
+            u, sg = _safeguard_sx(ph, xv, p, u, s, last, options, mu)
+        core = ca.Function(f"core_{ph.name}", ins, _core_outputs(u, dxp, ur, sg, tau_max),
+                           {"cse": True})
+    if guards and ph.is_flight:
+        # a flight's release guards act only for its first ``release_guard_time``: after it
+        # the law without them (no toe-motion predictions, no QP) gives the same outputs
+        # (:func:`_guarded_core` returns ``u`` itself when off; bit for bit in CasADi's
+        # virtual machine, to rounding when compiled: gcc contracts multiply-adds per
+        # function), chosen by a short-circuiting conditional: only one is evaluated
+        plain = phase_core(ph, feedback, safeguard, last, options, tau_max, mu, ())
+        return _switch_on_time(core, plain, options.release_guard_time)
+    return core
+
+
+def _core_outputs(u: ca.SX, dxp: ca.SX, u_base: ca.SX, sg: ca.SX, tau_max: float) -> list:
+    """``[u saturated, dx (NDX), u_base, saturated, safeguard]``: the outputs of a core
+    (``u_base`` is logged as u_ref: the feedback u_fb = u - u_ref is measured from it)."""
+    sat = ca.mmax(ca.fabs(u)) > tau_max
+    return [ca.fmin(ca.fmax(u, -tau_max), tau_max), dxp, u_base, sat, sg]
+
+
+def _guarded_core(ph: PhaseReference, ins: list, u: ca.SX, ur: ca.SX, dxp: ca.SX,
+                  tau_max: float, A: ca.SX, b: ca.SX, on: ca.SX) -> ca.Function:
+    """The core of a phase with toe guards, as three SX Functions joined in MX: the law and
+    its half-spaces ``A u >= b``; the QP (:func:`halfspace_correction_sx`, 2^m - 1 subsets),
+    evaluated only when some row is violated (a short-circuiting conditional: otherwise its
+    correction is zero; the outputs equal the single SX Function's bit for bit in CasADi's
+    virtual machine, to ~1e-13 compiled); and the correction applied (``u_base``: a guard
+    correction is not learned by ILC)."""
+    m = A.shape[0]
+    feasible = _halfspace_residuals_sx(A, b, u)[2]
+    pre = ca.Function(f"pre_{ph.name}", ins, [u, ca.vec(A), b, ca.logic_or(
+        feasible, ca.logic_not(on)), dxp, ur], {"cse": True})
+    As, bs, us = ca.SX.sym("A", 6 * m), ca.SX.sym("b", m), ca.SX.sym("u", 6)
+    qp = ca.Function(f"qp_{ph.name}", [As, bs, us],
+                     [ca.vertcat(*halfspace_correction_sx(ca.reshape(As, m, 6), bs, us))],
+                     {"cse": True})
+    ul, du, act, urs, dxs = (ca.SX.sym("ul", 6), ca.SX.sym("du", 6), ca.SX.sym("act"),
+                             ca.SX.sym("ur", 6), ca.SX.sym("dx", NDX))
+    uc = ca.if_else(act, ul + du, ul)
+    post = ca.Function(f"post_{ph.name}", [ul, du, act, urs, dxs],
+                       _core_outputs(uc, dxs, urs + (uc - ul), act, tau_max), {"cse": True})
+    mins = [ca.MX.sym(f"i{k}", ins[k].sparsity()) for k in range(len(ins))]
+    u_m, A_m, b_m, skip, dx_m, ur_m = pre(*mins)
+    corr = ca.if_else(skip, ca.MX.zeros(7), qp(A_m, b_m, u_m), True)
+    return ca.Function(f"core_{ph.name}", mins, post(u_m, corr[:6], corr[6], ur_m, dx_m))
+
+
+def _switch_on_time(early: ca.Function, late: ca.Function, t_switch: float) -> ca.Function:
+    """MX Function with the signature of ``early``: ``early`` while its first input ``s`` <
+    ``t_switch`` [s], else ``late``; only the chosen one is evaluated."""
+    ins = [ca.MX.sym(early.name_in(k), early.sparsity_in(k)) for k in range(early.n_in())]
+    sizes = [early.nnz_out(k) for k in range(early.n_out())]
+    packed = ca.if_else(ins[0] < t_switch, ca.vertcat(*early(*ins)), ca.vertcat(*late(*ins)),
+                        True)
+    offsets = np.cumsum([0, *sizes]).tolist()
+    outs = ca.vertsplit(packed, offsets)
+    return ca.Function(early.name(), ins, outs)
 
 
 def _phase_out(ph: PhaseReference, core: ca.Function, K: np.ndarray | None, s: ca.MX,
