@@ -8,7 +8,6 @@ judged on its last trial.  Run from ``catjump track RUN --robustness N`` (long: 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -23,7 +22,7 @@ def robustness_table(session, levels: Sequence[tuple[float, float]], seeds: Sequ
                      progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
     """Rows ``{mass_error, disturbance, controller, runs, success_rate, landing_error_*}``."""
     ilc = ilc or ILCOptions(trials=5)
-    fast = replace(session, settings=replace(session.settings, warm_run=False))
+    fast = session.without_warm_run()
     rows = []
     for mass_error, dist in levels:
         per: dict[str, list[dict]] = {"open-loop": [], "tvlqr": [], "tvlqr+ilc": []}

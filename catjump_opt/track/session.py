@@ -78,6 +78,11 @@ class TrackSession:
         return run_tracking(reference or self.reference, controller, plant, self.policy,
                             self.settings, simulator, laws=self.laws(controller, reference))
 
+    def without_warm_run(self) -> TrackSession:
+        """This session with ``RunSettings.warm_run`` off (the same results, no untimed warm
+        run or warm-up; sharing the compiled laws already built)."""
+        return replace(self, settings=replace(self.settings, warm_run=False))
+
     def ilc(self, plant: PlantSpec, options: ILCOptions | None = None, simulator=None
             ) -> tuple[ILCHistory, TrackRun]:
         """TVLQR + trial-to-trial learning on one plant; returns the history and the last run.
@@ -87,7 +92,7 @@ class TrackSession:
         the same results; from the second trial on the compiled pieces are warm anyway).
         """
         simulator = simulator or make_simulator(self.reference, plant, self.settings)
-        fast = replace(self, settings=replace(self.settings, warm_run=False))
+        fast = self.without_warm_run()
         last: list[TrackRun] = []
 
         def trial(ref: Reference):
@@ -102,14 +107,12 @@ class TrackSession:
     def monte_carlo(self, controller: str, plant: PlantSpec, seeds: Iterable[int],
                     executor=None) -> tuple[list[dict], float]:
         """Seeded runs (``plant`` with each seed) through ``executor`` (serial by default)."""
-        settings = replace(self.settings, warm_run=False)  # each seed is a new plant
+        fast = self.without_warm_run()  # each seed is a new plant
         tasks = [MonteCarloTask(self.reference.run_dir, controller, plant.with_seed(s),
-                                self.weights, settings, self.start_phase) for s in seeds]
+                                self.weights, fast.settings, self.start_phase) for s in seeds]
         if executor is None:
             def fn(task: MonteCarloTask) -> dict:
-                return run_tracking(self.reference, task.controller, task.plant, self.policy,
-                                    task.settings, laws=self.laws(task.controller)
-                                    ).metrics.to_dict()
+                return fast.run(task.controller, task.plant).metrics.to_dict()
             return monte_carlo(tasks, fn)
         return monte_carlo(tasks, run_task, executor)
 

@@ -168,7 +168,8 @@ def test_runs_without_warm_run_on_a_shared_simulator_are_the_same(synthetic_run)
 
     s = TrackSession.load(synthetic_run)
     assert s.settings.warm_run
-    fast = dataclasses.replace(s, settings=dataclasses.replace(s.settings, warm_run=False))
+    fast = s.without_warm_run()
+    assert not fast.settings.warm_run
     sim = make_simulator(s.reference, PLANT, fast.settings)
     ref_open, ref_lqr = s.run("open-loop", PLANT), s.run("tvlqr", PLANT)
     assert_same_run(ref_open, fast.run("open-loop", PLANT, simulator=sim), tol=1e-12)
