@@ -58,14 +58,16 @@ def test_bench_command_prints_every_field(tmp_path, capsys):
         assert label in text, label
     data = json.loads(out.read_text())
     cold = data["cold"]
-    # NLP size of Hermite-Simpson from the mesh, derived independently of the builder:
-    # stance phases (pinned view, 7 coordinates): x 14, u 6, z 7, p 2 + 3; flights (9): x 18,
-    # u 6, z 9, p 3 (the floor/wall/roof parameters, fixed by their bounds); every phase has
-    # 2N+1 state points and 2N+1 u/z points, plus T; impacts add 2 w.
+    # NLP size of Radau(2) (the config's transcription) from the mesh, derived independently
+    # of the builder: stance phases (pinned view, 7 coordinates): x 14, u 6, z 7, p 2 + 3;
+    # flights (9): x 18, u 6, z 9, p 3 (the floor/wall/roof parameters, fixed by their
+    # bounds); a phase of N intervals has 2N+1 state points (its start and 2 collocation points
+    # per interval, the second at the interval's end) and 2N u/z points (the collocation
+    # points), plus T; impacts add 2 w.
     sizes = {"stance": (14, 6, 7, 5), "flight": (18, 6, 9, 3)}
     kinds = ["stance", "flight", "stance", "flight", "stance"]
     n_int = [3, 3, 2, 3, 2]
-    n_var = sum((nx + nu + nz) * (2 * n + 1) + np_ + 1
+    n_var = sum(nx * (2 * n + 1) + (nu + nz) * 2 * n + np_ + 1
                 for k, n in zip(kinds, n_int, strict=True)
                 for nx, nu, nz, np_ in [sizes[k]]) + 2 * 2
     assert cold["n_var"] == n_var
@@ -90,8 +92,11 @@ def test_bench_command_prints_every_field(tmp_path, capsys):
     assert coarse["total_time_s"] > coarse["coarse_time_s"] + coarse["solve_time_s"]
     assert data["scaling"][1]["coarse_iterations"] == 0
     assert "2x coarse" in text and "whole/1x" in text
-    # trapezoidal baseline on the same state points: the same number of variables
-    assert data["baseline"]["n_var"] == n_var
+    # trapezoidal baseline on the same 2N+1 state points per phase, u and z at every one
+    n_base = sum((nx + nu + nz) * (2 * n + 1) + np_ + 1
+                 for k, n in zip(kinds, n_int, strict=True)
+                 for nx, nu, nz, np_ in [sizes[k]]) + 2 * 2
+    assert data["baseline"]["n_var"] == n_base
     assert data["baseline_ratio"] > 0 and data["baseline_cpu_ratio"] > 0
     assert 0 <= data["cached_build_s"] < cold["build_time_s"]
 

@@ -30,7 +30,7 @@ def test_resolved_config_starts_in_double_stance():
     assert crouch.toe == "R" and crouch.surface == "floor"  # the hind toe is the pinned one
     assert not cfg.phases[1].is_double and cfg.phases[1].toe == "R"
     assert cfg.regular_switches is True
-    assert load_config(PROBLEMS / "wall_roof_jump.toml").regular_switches is False
+    assert load_config(PROBLEMS / "vertical_jump.toml").regular_switches is False  # the default
 
 
 def _double(base):

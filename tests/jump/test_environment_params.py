@@ -64,6 +64,15 @@ def test_clearance_uses_the_parameter_values(cfg):
     names = [c.name for c in ph.path]
     floor = pb.spec.function(f"phases[{i}].path[{names.index('floor_clearance')}].fn")
     block = pb.spec.function(f"phases[{i}].path[{names.index('block_clearance')}].fn")
+    # with regular switches the landing (fore) toe's rows are a constraint of their own,
+    # held at the interior points only
+    rows = [k for k, nm in enumerate(POINT_NAMES)
+            if not (cfg.regular_switches and nm == "F_toe")]
+    landing = None
+    if cfg.regular_switches:
+        landing = pb.spec.function(
+            f"phases[{i}].path[{names.index('landing_clearance')}].fn")
+        assert ph.path[names.index("landing_clearance")].where == "interior"
     rng = np.random.default_rng(3)
     n = pm.n
     env = np.array([0.05, -0.35, 0.62])  # not the config's: the values must come from p
@@ -74,14 +83,21 @@ def test_clearance_uses_the_parameter_values(cfg):
         pts = np.array(pm.view.points(ca.DM(q), ca.DM(0, 1)))
         got_floor = np.array(floor(x, np.zeros(6), np.zeros(n), env)).ravel()
         got_block = np.array(block(x, np.zeros(6), np.zeros(n), env)).ravel()
-        np.testing.assert_allclose(got_floor, pts[1, :] - env[0], atol=1e-12)
-        for k, name in enumerate(POINT_NAMES):
+        np.testing.assert_allclose(got_floor, pts[1, rows] - env[0], atol=1e-12)
+        if landing is not None:
+            f = POINT_NAMES.index("F_toe")
+            got = np.array(landing(x, np.zeros(6), np.zeros(n), env)).ravel()
+            np.testing.assert_allclose(
+                got, [pts[1, f] - env[0], max(pts[0, f] - env[1], pts[1, f] - env[2])],
+                atol=1e-12)
+        for r, k in enumerate(rows):
+            name = POINT_NAMES[k]
             exact = max(pts[0, k] - env[1], pts[1, k] - env[2])
             if name.endswith("_toe"):
-                assert got_block[k] == pytest.approx(exact, abs=1e-12)
+                assert got_block[r] == pytest.approx(exact, abs=1e-12)
             else:  # the smooth under-estimate, within its log(2) smoothing band
                 s = cfg.clearance_smoothing
-                assert exact - s * np.log(2) - 1e-12 <= got_block[k] <= exact + 1e-12
+                assert exact - s * np.log(2) - 1e-12 <= got_block[r] <= exact + 1e-12
 
 
 @pytest.mark.slow
@@ -137,8 +153,12 @@ def test_flight_block_margin_applies_to_the_chain_that_neither_leaves_nor_lands(
     raw["problem"] = dict(raw["problem"], flight_block_margin=0.02)
     pb = build_jump_problem(parse_config(raw))
     names = [ph.name for ph in pb.spec.phases]
-    keep = [nm for nm in POINT_NAMES]  # flights pin no toe: every point has a row
-    for name, margin_chain in (("flight1", "F"), ("flight2", None), ("push", None)):
+    # flights pin no toe: every point has a row, but the landing toe's are a constraint of
+    # their own with regular switches (flight1 lands on the hind toe, flight2 on the fore toe)
+    for name, margin_chain, lands in (("flight1", "F", "R"), ("flight2", None, "F"),
+                                      ("push", None, None)):
+        keep = [nm for nm in POINT_NAMES
+                if not (pb.config.regular_switches and nm == f"{lands}_toe")]
         ph = pb.spec.phases[names.index(name)]
         c = next(c for c in ph.path if c.name == "block_clearance")
         lb = np.asarray(c.lb, dtype=float)
