@@ -73,7 +73,8 @@ CODEGEN_ENV = "CATJUMP_CODEGEN"
 #: compiles 4x longer (62 s instead of 15 s for a stance phase).
 CC_FLAGS = ("-O0", "-fPIC", "-shared")
 #: Names of the generated per-interval functions inside every library.
-_CG_NAMES = {"jac": "cj_interval_jac", "hess": "cj_interval_hess", "grad": "cj_interval_grad"}
+_CG_NAMES = {"jac": "cj_interval_jac", "hess": "cj_interval_hess", "grad": "cj_interval_grad",
+             "val": "cj_interval_val"}
 
 
 @dataclass(frozen=True)
@@ -84,6 +85,12 @@ class Derivatives:
     ----------
     grad_f : casadi.Function
         ``(x, p) -> (f, grad_f_x)``; ``grad_f_x`` dense, shape (n_var, 1).
+    g : casadi.Function
+        ``x -> g``, shape (n_con, 1): the constraint rows from the same mapped per-interval
+        value Functions (compiled with the derivatives when they are), in the rows' order.
+        ``ocp.solve`` hands ``g(x)`` to ``nlpsol`` instead of the MX graph ``NLP.g`` (equal
+        to rounding, ~1e-14), so ``nlp_g`` runs compiled too and is the same arithmetic with
+        and without ``codegen``.
     jac_g : casadi.Function
         ``(x, p) -> (g, jac_g_x)``; ``jac_g_x`` sparse, shape (n_con, n_var).
     hess_lag : casadi.Function
@@ -97,6 +104,7 @@ class Derivatives:
     """
 
     grad_f: ca.Function
+    g: ca.Function
     jac_g: ca.Function
     hess_lag: ca.Function
     local: dict
@@ -117,6 +125,7 @@ class _Local:
     grad: ca.Function
     jac: ca.Function
     hess: ca.Function
+    val: ca.Function
     grad_sp: ca.Sparsity
     jac_sp: ca.Sparsity
     hess_sp: ca.Sparsity
@@ -157,6 +166,7 @@ def _local_derivatives(blk: IntervalBlock, obj_scale: float) -> _Local:
         jac=ca.Function(f"{name}_jac", [y, frac], [_nz(jac)], ["y", "frac"], ["jac"]),
         hess=ca.Function(f"{name}_hess", [y, frac, lam, sigma], [_nz(hess)],
                          ["y", "frac", "lam", "sigma"], ["hess"]),
+        val=ca.Function(f"{name}_val", [y, frac], [g], ["y", "frac"], ["g"]),
         grad_sp=grad.sparsity(), jac_sp=jac.sparsity(), hess_sp=hess.sparsity(),
     )
 
@@ -181,6 +191,7 @@ def _rest_derivatives(nlp: NLP) -> _Local:
         grad=ca.Function("nlp_rest_grad", [v, frac], [_nz(grad)]),
         jac=ca.Function("nlp_rest_jac", [v, frac], [_nz(jac)]),
         hess=ca.Function("nlp_rest_hess", [v, frac, lam, sigma], [_nz(hess)]),
+        val=ca.Function("nlp_rest_val", [v, frac], [g]),
         grad_sp=grad.sparsity(), jac_sp=jac.sparsity(), hess_sp=hess.sparsity(),
     )
 
@@ -230,15 +241,24 @@ def default_codegen() -> str:
 
 
 def _renamed(f: ca.Function, name: str) -> ca.Function:
-    """``f`` (SX) under another name, so that equal phases generate equal sources."""
+    """``f`` (SX) under another name, so that equal phases generate equal sources, with
+    common subexpressions merged (CasADi's ``cse``).
+
+    The merge is for the generated C only: it removes 30-35 % of the instructions (a stance
+    interval's Hessian 58k -> 41k) and as much of the compiled evaluation time, but costs
+    about 3 s of symbolic work for the jump's phases, which the libraries found in the cache
+    need not pay.  The compiled values then differ from the SX virtual machine's by rounding
+    (the tests ask 1e-12); measured on six cold solves of ``wall_roof_jump.toml`` (roof and
+    wall moved), the iterations and optima were the same with and without it.
+    """
     args = f.sx_in()
-    return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
+    return ca.Function(name, args, f.call(args), f.name_in(), f.name_out(), {"cse": True})
 
 
 def _source(loc: _Local) -> str:
-    """C source of one phase's three per-interval Functions (names of :data:`_CG_NAMES`)."""
+    """C source of one phase's four per-interval Functions (names of :data:`_CG_NAMES`)."""
     cg = ca.CodeGenerator("catjump_interval.c")
-    for kind in ("jac", "hess", "grad"):
+    for kind in ("jac", "hess", "grad", "val"):
         cg.add(_renamed(getattr(loc, kind), _CG_NAMES[kind]))
     return cg.dump()
 
@@ -364,7 +384,8 @@ def _compiled_locals(locs: dict[str, _Local], parts: dict[str, list[str]],
         loc = locs[phase]
         ext = {kind: ca.external(name, str(lib)) for kind, name in _CG_NAMES.items()}
         out[phase] = (_Local(grad=ext["grad"], jac=ext["jac"], hess=ext["hess"],
-                             grad_sp=loc.grad_sp, jac_sp=loc.jac_sp, hess_sp=loc.hess_sp),
+                             val=ext["val"], grad_sp=loc.grad_sp, jac_sp=loc.jac_sp,
+                             hess_sp=loc.hess_sp),
                       str(lib))
     return out
 
@@ -415,7 +436,7 @@ def structured_derivatives(nlp: NLP, parallel: str = "serial",
     lam_f = ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", n_con)
 
-    grad_parts, jac_parts, hess_parts = [], [], []
+    grad_parts, jac_parts, hess_parts, val_parts, val_rows = [], [], [], [], []
     g_tr = ([], [])  # gradient: (target index,)
     j_tr = ([], [])  # jacobian: (row, col)
     h_tr = ([], [])  # hessian: (row, col), row <= col
@@ -448,6 +469,8 @@ def structured_derivatives(nlp: NLP, parallel: str = "serial",
         grad_parts.append(ca.vec(mapped(loc.grad)(Y, FR)))
         jac_parts.append(ca.vec(mapped(loc.jac)(Y, FR)))
         hess_parts.append(ca.vec(mapped(loc.hess)(Y, FR, LAM, lam_f)))
+        val_parts.append(ca.vec(mapped(loc.val)(Y, FR)))
+        val_rows.append(blk.row_index.T.ravel())
         # global positions, interval after interval (matching vec of the mapped outputs)
         _, gc = _triplets(loc.grad_sp)
         jr, jc = _triplets(loc.jac_sp)
@@ -466,6 +489,8 @@ def structured_derivatives(nlp: NLP, parallel: str = "serial",
     grad_parts.append(rest.grad(x, none))
     jac_parts.append(rest.jac(x, none))
     hess_parts.append(rest.hess(x, none, lam_g[rows.tolist()] if rows.size else none, lam_f))
+    val_parts.append(rest.val(x, none))
+    val_rows.append(rows)
     _, gc = _triplets(rest.grad_sp)
     jr, jc = _triplets(rest.jac_sp)
     hr, hc = _triplets(rest.hess_sp)
@@ -480,6 +505,13 @@ def structured_derivatives(nlp: NLP, parallel: str = "serial",
     grad_nz = ca.vertcat(*grad_parts)
     grad = ca.mtimes(_sum_matrix(n_var, g_tgt), grad_nz) if g_tgt.size else ca.MX.zeros(n_var)
     grad = ca.densify(grad)
+    # ---- constraint values: every row belongs to exactly one block
+    v_rows = np.concatenate(val_rows).astype(np.int64)
+    if not np.array_equal(np.sort(v_rows), np.arange(n_con)):
+        raise CatjumpError("internal error: the blocks do not cover every constraint row once")
+    v_perm = np.empty(n_con, dtype=np.int64)
+    v_perm[v_rows] = np.arange(n_con)
+    g_val = ca.vertcat(*val_parts)[v_perm.tolist()] if n_con else ca.MX(0, 1)
     # ---- Jacobian: unique positions, one permutation
     jr_all, jc_all = np.concatenate(j_tr[0]), np.concatenate(j_tr[1])
     jsp, mapping = ca.Sparsity.triplet(n_con, n_var, jr_all.tolist(), jc_all.tolist(), True)
@@ -504,7 +536,8 @@ def structured_derivatives(nlp: NLP, parallel: str = "serial",
     return Derivatives(
         grad_f=ca.Function("nlp_grad_f", [x, p], [nlp.f, grad],
                            ["x", "p"], ["f", "grad_f_x"]),
-        jac_g=ca.Function("nlp_jac_g", [x, p], [nlp.g, jac],
+        g=ca.Function("nlp_g_structured", [x], [g_val], ["x"], ["g"]),
+        jac_g=ca.Function("nlp_jac_g", [x, p], [g_val, jac],
                           ["x", "p"], ["g", "jac_g_x"]),
         hess_lag=ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [hess],
                              ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),

@@ -436,13 +436,20 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     if lam_x0 is not None:
         ipopt_opts.update(_WARM_IPOPT)
     ipopt_opts.update(ipopt_user)
-    opts: dict[str, Any] = {"print_time": False, "error_on_fail": False}
+    # No ``nlp_grad`` (the Lagrangian's gradient, for the multipliers of nlpsol parameters,
+    # which this NLP has none of: the environment is fixed variables): nlpsol would build it by
+    # MX reverse AD through the mapped calls, ~1 s of set-up, and it cannot differentiate the
+    # compiled constraint values (``Derivatives.g``) at all.  Ipopt gets every derivative it
+    # uses from ``grad_f``/``jac_g``/``hess_lag``.
+    opts: dict[str, Any] = {"print_time": False, "error_on_fail": False, "calc_lam_p": False,
+                            "no_nlp_grad": True}
     opts.update(casadi_user)
     opts["ipopt"] = ipopt_opts
     t_start = time.perf_counter()
     solver_key = (derivatives, cg_mode, repr(sorted(ipopt_opts.items())),
                   repr(sorted(casadi_user.items())))
     compiled: tuple[str, ...] = ()
+    g_expr = nlp.g
     if derivatives == "structured" and "grad_f" not in opts and "jac_g" not in opts \
             and "hess_lag" not in opts:
         if cg_mode not in entry.derivatives:
@@ -458,6 +465,7 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
             exact = ipopt_opts.get("hessian_approximation", "exact") == "exact"
             opts.update(der.options(exact_hessian=exact))
             compiled = tuple(der.compiled)
+            g_expr = der.g(nlp.x)
     cb = None
     if progress is not None:
         cb = _IterationCallback(nlp, progress, t_start)
@@ -475,7 +483,7 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     if solver is None:
         try:
             solver = ca.nlpsol("catjump_ocp", "ipopt",
-                               {"x": nlp.x, "f": nlp.f, "g": nlp.g}, opts)
+                               {"x": nlp.x, "f": nlp.f, "g": g_expr}, opts)
         except RuntimeError as exc:
             raise ConfigError("options", f"the solver could not be created: "
                                          f"{str(exc).splitlines()[-1][:300]}") from exc

@@ -61,6 +61,8 @@ def test_first_derivatives_match_finite_differences(make, tr):
     gs, jac = d.jac_g(x, [])
     np.testing.assert_allclose(np.asarray(fs).ravel(), f0, rtol=1e-13, atol=1e-13)
     np.testing.assert_allclose(np.asarray(gs).ravel(), g0, rtol=1e-13, atol=1e-13)
+    # the constraint values handed to nlpsol are jac_g's, from the same mapped value functions
+    np.testing.assert_array_equal(np.asarray(d.g(x)).ravel(), np.asarray(gs).ravel())
     grad = np.asarray(ca.densify(grad)).ravel()
     jac = np.asarray(ca.densify(jac))
     eps = 1e-6

@@ -31,7 +31,7 @@ def _all_outputs(d, x, lam) -> list[np.ndarray]:
     f, grad = d.grad_f(x, [])
     g, jac = d.jac_g(x, [])
     hess = d.hess_lag(x, [], 0.7, lam)
-    return [_dense(v) for v in (f, grad, g, jac, hess)]
+    return [_dense(v) for v in (f, grad, g, jac, hess, d.g(x))]
 
 
 def _assert_equal_derivatives(d_sx, d_c, nlp, seeds=(1, 2)) -> None:
