@@ -16,4 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 _CACHE = tempfile.mkdtemp(prefix="catjump_test_cache_")
 os.environ["CATJUMP_CACHE_DIR"] = _CACHE
+# the tests compare compiled and SX derivatives, not their speed: gcc -O0 compiles ~4x faster
+# than the default -O1 (tests/ocp/test_ocp_codegen.py checks -O1 once)
+os.environ.setdefault("CATJUMP_CC_OPT", "-O0")
 atexit.register(shutil.rmtree, _CACHE, ignore_errors=True)

@@ -31,28 +31,32 @@ one per phase, named by the SHA-256 of the generated C source, the compiler, its
 CasADi's version and the platform: phases with the same equations share one library, a
 changed equation is a new file.  A small index (``index/<fingerprint>``: a SHA-256 of the
 serialized interval Function, its scales, the objective scale, the same versions and this
-module's differentiation code, holding the source key) lets a lookup skip generating the
-source.
+module's differentiation code, holding the source key and the derivatives' sparsity patterns)
+lets a lookup skip generating the source and differentiating symbolically.
 
 * ``"off"``: never.
 * ``"auto"`` (default, or ``$CATJUMP_CODEGEN``): use a compiled library for the blocks the
   cache already holds (a warm cache); never compile, never write.  A lookup costs a few
   milliseconds.
-* ``"on"``: generate and compile what is missing (``cc -O0``, 5-10 s per stance phase of the
-  robot, libraries compiled in parallel), record it, load.  Without a C compiler:
+* ``"on"``: generate and compile what is missing (``cc -O1``, about 40 s for the wall jump's
+  six libraries on two cores, compiled in parallel; ``$CATJUMP_CC_OPT=-O0`` compiles 4x
+  faster and evaluates about 2x slower), record it, load.  Without a C compiler:
   ``CatjumpError``.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import inspect
+import json
 import os
 import platform
 import shutil
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -69,9 +73,16 @@ CODEGEN_MODES = ("off", "auto", "on")
 CACHE_ENV = "CATJUMP_CACHE_DIR"
 #: Environment variable giving the default ``codegen`` mode.
 CODEGEN_ENV = "CATJUMP_CODEGEN"
-#: Compiler flags; part of the cache key.  ``-O0``: -O1 evaluates only ~15 % faster and
-#: compiles 4x longer (62 s instead of 15 s for a stance phase).
-CC_FLAGS = ("-O0", "-fPIC", "-shared")
+#: Environment variable choosing gcc's optimisation level (part of the cache key).
+CC_OPT_ENV = "CATJUMP_CC_OPT"
+#: Optimisation levels accepted in ``$CATJUMP_CC_OPT``.
+CC_OPT_LEVELS = ("-O0", "-O1", "-O2", "-O3", "-Os")
+#: The default level.  Measured on the wall jump's libraries (merged subexpressions): -O1
+#: evaluates the Jacobian 2.3x and the Hessian 2.1x faster than -O0 (0.80 / 1.44 ms against
+#: 1.80 / 3.04 ms per call) and compiles in 42 s instead of 10 s, once per model.
+CC_OPT_DEFAULT = "-O1"
+#: Flags besides the optimisation level.
+CC_FLAGS = ("-fPIC", "-shared")
 #: Names of the generated per-interval functions inside every library.
 _CG_NAMES = {"jac": "cj_interval_jac", "hess": "cj_interval_hess", "grad": "cj_interval_grad",
              "val": "cj_interval_val"}
@@ -97,7 +108,9 @@ class Derivatives:
         ``(x, p, lam_f, lam_g) -> triu_hess_gamma_x_x``; upper triangle of
         ``d2(lam_f f + lam_g . g)/dx2``, sparse, shape (n_var, n_var).
     local : dict of str -> casadi.Function
-        The per-interval ``jac``/``hess``/``grad`` SX Functions by ``"<phase>.<kind>"``.
+        The per-interval ``jac``/``hess``/``grad`` Functions by ``"<phase>.<kind>"``: SX, or
+        the compiled ones for the phases whose libraries came from the cache (those phases
+        are not differentiated symbolically at all).
     compiled : dict of str -> str
         Phase name (``"<rest>"`` for the final-point/boundary/link rows) -> path of the
         compiled library used for it (those evaluated by the SX virtual machine are absent).
@@ -171,6 +184,15 @@ def _local_derivatives(blk: IntervalBlock, obj_scale: float) -> _Local:
     )
 
 
+def _rest_is_sx(nlp: NLP) -> bool:
+    """Whether the rest block expands to SX (then its derivatives can be generated as C)."""
+    try:
+        nlp.rest.function.expand()
+    except RuntimeError:
+        return False
+    return True
+
+
 def _rest_derivatives(nlp: NLP) -> _Local:
     """Derivatives of the rest block on the whole decision vector (``frac`` unused)."""
     fn = nlp.rest.function
@@ -232,6 +254,15 @@ def compiler() -> str | None:
     return None
 
 
+def cc_flags() -> tuple[str, ...]:
+    """Compiler flags: ``$CATJUMP_CC_OPT`` (default :data:`CC_OPT_DEFAULT`), then
+    :data:`CC_FLAGS`."""
+    opt = os.environ.get(CC_OPT_ENV, "").strip() or CC_OPT_DEFAULT
+    if opt not in CC_OPT_LEVELS:
+        raise CatjumpError(f"{CC_OPT_ENV}: expected one of {CC_OPT_LEVELS}, got {opt!r}")
+    return (opt, *CC_FLAGS)
+
+
 def default_codegen() -> str:
     """``$CATJUMP_CODEGEN`` if set, else ``"auto"``."""
     mode = os.environ.get(CODEGEN_ENV, "auto").strip().lower() or "auto"
@@ -271,7 +302,7 @@ def _platform() -> str:
 def _key(source: str, cc: str) -> str:
     """SHA-256 of the C source, compiler, flags, CasADi version and platform."""
     h = hashlib.sha256()
-    for part in (source, os.path.basename(cc), " ".join(CC_FLAGS), ca.__version__,
+    for part in (source, os.path.basename(cc), " ".join(cc_flags()), ca.__version__,
                  _platform()):
         h.update(part.encode())
         h.update(b"\0")
@@ -288,7 +319,7 @@ def _compile_all(jobs: dict[str, str], cc: str, folder: Path) -> None:
             c_file = tmp / f"{key}.c"
             c_file.write_text(src)
             so_tmp = tmp / f"{key}.so"
-            cmd = [cc, *CC_FLAGS, str(c_file), "-o", str(so_tmp), "-lm"]
+            cmd = [cc, *cc_flags(), str(c_file), "-o", str(so_tmp), "-lm"]
             running.append((key, so_tmp, subprocess.Popen(
                 cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)))
             active = [r[2] for r in running if r[2].poll() is None]
@@ -330,25 +361,36 @@ def _fingerprint(parts: list[str], cc: str) -> str:
                                                       _source, _renamed))
     except (OSError, TypeError):  # pragma: no cover - no source files: no index hits
         code = f"{os.getpid()}-{id(h)}"
-    for part in (*parts, ca.__version__, os.path.basename(cc), " ".join(CC_FLAGS), _platform(),
+    for part in (*parts, ca.__version__, os.path.basename(cc), " ".join(cc_flags()), _platform(),
                  code):
         h.update(part.encode())
         h.update(b"\0")
     return h.hexdigest()
 
 
-def _compiled_locals(locs: dict[str, _Local], parts: dict[str, list[str]],
+def _index_entry(path: Path) -> tuple[str, dict[str, ca.Sparsity]] | None:
+    """``(source key, sparsities)`` of an index entry, or None (absent, old or unreadable)."""
+    try:
+        data = json.loads(path.read_text())
+        sps = {k: ca.Sparsity.deserialize(v) for k, v in data["sparsity"].items()}
+        return str(data["key"]), sps
+    except (OSError, ValueError, KeyError, TypeError, RuntimeError):
+        return None
+
+
+def _compiled_locals(makers: dict[str, Callable[[], _Local]], parts: dict[str, list[str]],
                      mode: str) -> dict[str, tuple[_Local, str]]:
     """Name -> (compiled local Functions, library path) for the items that get them.
 
-    ``locs`` are the SX local Functions by phase name (and :data:`REST`), ``parts`` their
-    descriptions (:func:`_describe`).
+    ``makers`` build the SX local Functions by phase name (and :data:`REST`), ``parts`` are
+    their descriptions (:func:`_describe`).
 
-    ``auto`` looks the phases up in the index (``index/<fingerprint>`` holds the source key)
-    and takes only the hits; ``on`` generates every phase's source, compiles the libraries
-    not in the cache and records the index entries.
+    ``auto`` looks the phases up in the index (``index/<fingerprint>``: the source key and
+    the sparsity patterns of the derivatives, so that a hit needs no symbolic work) and takes
+    only the hits; ``on`` generates the source of every phase the index lacks, compiles the
+    libraries not in the cache and records the index entries.
     """
-    if mode == "off" or not locs:
+    if mode == "off" or not makers:
         return {}
     cc = compiler()
     if cc is None:
@@ -359,33 +401,36 @@ def _compiled_locals(locs: dict[str, _Local], parts: dict[str, list[str]],
     index = folder / "index"
     if mode == "auto" and not index.is_dir():
         return {}
-    libs: dict[str, Path] = {}
+    found: dict[str, tuple[Path, dict[str, ca.Sparsity]]] = {}
     missing: dict[str, str] = {}
-    prints = {name: _fingerprint(parts[name], cc) for name in locs}
+    new_entries: dict[str, str] = {}
+    prints = {name: _fingerprint(parts[name], cc) for name in makers}
     for phase, fp in prints.items():
-        entry = index / fp
-        key = entry.read_text().strip() if entry.is_file() else ""
-        if key and (folder / f"{key}.so").is_file():
-            libs[phase] = folder / f"{key}.so"
+        entry = _index_entry(index / fp)
+        if entry is not None and (folder / f"{entry[0]}.so").is_file():
+            found[phase] = (folder / f"{entry[0]}.so", entry[1])
         elif mode == "on":
-            src = _source(locs[phase])
+            loc = makers[phase]()
+            src = _source(loc)
             key = _key(src, cc)
-            libs[phase] = folder / f"{key}.so"
-            if not libs[phase].is_file():
+            sps = {"grad": loc.grad_sp, "jac": loc.jac_sp, "hess": loc.hess_sp}
+            found[phase] = (folder / f"{key}.so", sps)
+            new_entries[phase] = json.dumps(
+                {"key": key, "sparsity": {k: sp.serialize() for k, sp in sps.items()}})
+            if not found[phase][0].is_file():
                 missing[key] = src
     if missing:
         _compile_all(missing, cc, folder)
-    if mode == "on":
+    if new_entries:
         index.mkdir(parents=True, exist_ok=True)
-        for phase, lib in libs.items():
-            _write_atomic(index / prints[phase], lib.stem)
+        for phase, text in new_entries.items():
+            _write_atomic(index / prints[phase], text)
     out = {}
-    for phase, lib in libs.items():
-        loc = locs[phase]
+    for phase, (lib, sps) in found.items():
         ext = {kind: ca.external(name, str(lib)) for kind, name in _CG_NAMES.items()}
         out[phase] = (_Local(grad=ext["grad"], jac=ext["jac"], hess=ext["hess"],
-                             val=ext["val"], grad_sp=loc.grad_sp, jac_sp=loc.jac_sp,
-                             hess_sp=loc.hess_sp),
+                             val=ext["val"], grad_sp=sps["grad"], jac_sp=sps["jac"],
+                             hess_sp=sps["hess"]),
                       str(lib))
     return out
 
@@ -441,13 +486,17 @@ def structured_derivatives(nlp: NLP, parallel: str = "serial",
     j_tr = ([], [])  # jacobian: (row, col)
     h_tr = ([], [])  # hessian: (row, col), row <= col
     local_fns: dict[str, ca.Function] = {}
-    locs = {blk.phase: _local_derivatives(blk, obj_scale) for blk in nlp.blocks}
+    makers: dict[str, Callable[[], _Local]] = {
+        blk.phase: functools.partial(_local_derivatives, blk, obj_scale) for blk in nlp.blocks}
     parts = {blk.phase: _describe(blk, obj_scale) for blk in nlp.blocks}
-    rest = _rest_derivatives(nlp)
-    if rest.hess.is_a("SXFunction"):  # expanded: can be generated too
-        locs[REST] = rest
+    if _rest_is_sx(nlp):  # expanded: can be generated too
+        makers[REST] = functools.partial(_rest_derivatives, nlp)
         parts[REST] = ["rest", nlp.rest.function.serialize(), str(nlp.n_var)]
-    compiled = _compiled_locals(locs, parts, mode)
+    # the compiled libraries found in the cache come with their sparsity patterns: only the
+    # other blocks are differentiated symbolically (~0.35 s for the jump's phases)
+    compiled = _compiled_locals(makers, parts, mode)
+    locs = {name: compiled[name][0] if name in compiled else make()
+            for name, make in makers.items()}
     for blk in nlp.blocks:
         loc = locs[blk.phase]
         N = blk.var_index.shape[1]
@@ -455,8 +504,6 @@ def structured_derivatives(nlp: NLP, parallel: str = "serial",
         n_r = blk.row_index.shape[0]
         local_fns.update({f"{blk.phase}.grad": loc.grad, f"{blk.phase}.jac": loc.jac,
                           f"{blk.phase}.hess": loc.hess})
-        if blk.phase in compiled:
-            loc = compiled[blk.phase][0]
 
         def mapped(f: ca.Function, N: int = N) -> ca.Function:
             if parallel == "thread" and N > 1:
@@ -482,8 +529,7 @@ def structured_derivatives(nlp: NLP, parallel: str = "serial",
         h_tr[0].append(np.minimum(a, b))
         h_tr[1].append(np.maximum(a, b))
 
-    if REST in compiled:
-        rest = compiled[REST][0]
+    rest = locs[REST] if REST in locs else _rest_derivatives(nlp)
     rows = nlp.rest.row_index
     none = ca.MX(0, 1)
     grad_parts.append(rest.grad(x, none))

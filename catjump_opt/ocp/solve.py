@@ -457,7 +457,7 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
                 entry.derivatives[cg_mode] = structured_derivatives(nlp, parallel=parallel,
                                                                     codegen=cg_mode)
             except CatjumpError as exc:
-                if cg_mode == "on" and "SX per-interval" not in str(exc):
+                if "SX per-interval" not in str(exc):  # else: CasADi's own derivatives
                     raise ConfigError("codegen", str(exc)) from exc
                 entry.derivatives[cg_mode] = False
         der = entry.derivatives[cg_mode]

@@ -114,6 +114,26 @@ def test_default_mode_comes_from_the_environment(monkeypatch):
 
 
 @needs_cc
+def test_optimisation_level_comes_from_the_environment_and_keys_the_cache(monkeypatch):
+    """The suite compiles with -O0 (tests/conftest.py); the default level is -O1: both give
+    the SX values to rounding, in libraries of their own."""
+    nlp = build(bryson_denham_3(3), Radau(3))
+    monkeypatch.delenv("CATJUMP_CC_OPT")
+    assert assembly.cc_flags()[0] == assembly.CC_OPT_DEFAULT == "-O1"
+    d1 = structured_derivatives(nlp, codegen="on")
+    monkeypatch.setenv("CATJUMP_CC_OPT", "-O0")
+    d0 = structured_derivatives(nlp, codegen="on")
+    for phase in d1.compiled:
+        assert d1.compiled[phase] != d0.compiled[phase]
+    d_sx = structured_derivatives(nlp, codegen="off")
+    _assert_equal_derivatives(d_sx, d1, nlp)
+    _assert_equal_derivatives(d_sx, d0, nlp)
+    monkeypatch.setenv("CATJUMP_CC_OPT", "-O9")
+    with pytest.raises(CatjumpError, match="CATJUMP_CC_OPT"):
+        structured_derivatives(nlp, codegen="on")
+
+
+@needs_cc
 def test_stale_index_entry_is_ignored_and_repaired():
     nlp = build(bryson_denham(3), HermiteSimpson())
     lib = Path(structured_derivatives(nlp, codegen="on").compiled["arc"])
