@@ -472,6 +472,8 @@ def structured_derivatives(nlp: NLP, parallel: str = "serial",
     mode = default_codegen() if codegen is None else codegen
     if mode not in CODEGEN_MODES:
         raise CatjumpError(f"codegen: expected one of {CODEGEN_MODES}, got {mode!r}")
+    if mode != "off":
+        cc_flags()  # a bad $CATJUMP_CC_OPT is an error even when the cache has nothing yet
     if nlp.rest is None or any(not b.is_sx for b in nlp.blocks):
         raise CatjumpError("structured derivatives need SX per-interval functions")
     n_var, n_con = nlp.n_var, nlp.n_con

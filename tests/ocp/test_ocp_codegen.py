@@ -131,6 +131,10 @@ def test_optimisation_level_comes_from_the_environment_and_keys_the_cache(monkey
     monkeypatch.setenv("CATJUMP_CC_OPT", "-O9")
     with pytest.raises(CatjumpError, match="CATJUMP_CC_OPT"):
         structured_derivatives(nlp, codegen="on")
+    monkeypatch.setenv("CATJUMP_CACHE_DIR", str(Path(cache_dir()) / "empty"))
+    with pytest.raises(ConfigError, match="CATJUMP_CC_OPT") as info:
+        solve(bryson_denham(3), HermiteSimpson())  # auto, nothing cached: still an error
+    assert info.value.path == "codegen"
 
 
 @needs_cc
