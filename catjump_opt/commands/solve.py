@@ -69,6 +69,13 @@ def run(args) -> int:
     print(f"iterations: {r.iterations}  objective: {r.objective:.6g}  "
           f"solve: {r.solve_time_s:.2f} s (build {r.build_time_s:.2f} s, "
           f"setup {sol.setup_time_s:.2f} s)")
+    if r.compiled_blocks:
+        print(f"derivatives: compiled C for {len(r.compiled_blocks)} blocks (the cache)")
+    else:
+        print("derivatives: CasADi's virtual machine; `CATJUMP_CODEGEN=on catjump solve ...` "
+              "compiles them once (about 45 s of gcc); later solves of this model (any "
+              "floor, wall or roof) evaluate them about 10x faster (the wall jump's cold "
+              "solve: 3.6 -> 1.5 s)")
     print(f"worst violation: {v.value:.2e} in {v.phase}, node {v.node}, "
           f"{v.constraint} [{v.component}]")
     for ph in sol.phase_times():
