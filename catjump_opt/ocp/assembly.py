@@ -100,8 +100,7 @@ class Derivatives:
         ``x -> g``, shape (n_con, 1): the constraint rows from the same mapped per-interval
         value Functions (compiled with the derivatives when they are), in the rows' order.
         ``ocp.solve`` hands ``g(x)`` to ``nlpsol`` instead of the MX graph ``NLP.g`` (equal
-        to rounding, ~1e-14), so ``nlp_g`` runs compiled too and is the same arithmetic with
-        and without ``codegen``.
+        to rounding, ~1e-14), so that ``nlp_g`` runs compiled too.
     jac_g : casadi.Function
         ``(x, p) -> (g, jac_g_x)``; ``jac_g_x`` sparse, shape (n_con, n_var).
     hess_lag : casadi.Function
@@ -170,10 +169,10 @@ def _local_derivatives(blk: IntervalBlock, obj_scale: float) -> _Local:
     grad = ca.jacobian(cost, y)
     hess = ca.triu(ca.hessian(sigma * cost + ca.dot(lam, g), y)[0])
     name = blk.function.name()
-    # CasADi's {"cse": True} here (merged common subexpressions) was measured and not used:
-    # 58k -> 41k instructions for a stance interval's Hessian, 25-30 % less CPU per call, but
-    # the values change by rounding (<= 2.4e-17) and the chaotic iteration paths with them:
-    # vertical_jump then ends at a worse local optimum (effort 4.59 instead of 2.73).
+    # No {"cse": True} for these SX Functions (the virtual machine's): merging common
+    # subexpressions costs ~3 s of symbolic work for the jump.  The generated C merges them
+    # (_renamed), which cache hits need not redo.  (On the former Hermite-Simpson default the
+    # rounding changes once moved vertical_jump to a worse optimum, 4.59 instead of 2.73.)
     return _Local(
         grad=ca.Function(f"{name}_grad", [y, frac], [_nz(grad)], ["y", "frac"], ["grad"]),
         jac=ca.Function(f"{name}_jac", [y, frac], [_nz(jac)], ["y", "frac"], ["jac"]),
