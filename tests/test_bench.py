@@ -67,9 +67,13 @@ def test_bench_command_prints_every_field(tmp_path, capsys):
     sizes = {"stance": (14, 6, 7, 5), "flight": (18, 6, 9, 3)}
     kinds = ["stance", "flight", "stance", "flight", "stance"]
     n_int = [3, 3, 2, 3, 2]
-    n_var = sum(nx * (2 * n + 1) + (nu + nz) * 2 * n + np_ + 1
-                for k, n in zip(kinds, n_int, strict=True)
-                for nx, nu, nz, np_ in [sizes[k]]) + 2 * 2
+
+    def nlp_size(uz_points) -> int:  # uz_points(N): u/z points of a phase of N intervals
+        return sum(nx * (2 * n + 1) + (nu + nz) * uz_points(n) + np_ + 1
+                   for k, n in zip(kinds, n_int, strict=True)
+                   for nx, nu, nz, np_ in [sizes[k]]) + 2 * 2
+
+    n_var = nlp_size(lambda n: 2 * n)
     assert cold["n_var"] == n_var
     assert cold["n_intervals"] == sum(n_int)
     assert cold["iterations"] == 3
@@ -93,10 +97,7 @@ def test_bench_command_prints_every_field(tmp_path, capsys):
     assert data["scaling"][1]["coarse_iterations"] == 0
     assert "2x coarse" in text and "whole/1x" in text
     # trapezoidal baseline on the same 2N+1 state points per phase, u and z at every one
-    n_base = sum((nx + nu + nz) * (2 * n + 1) + np_ + 1
-                 for k, n in zip(kinds, n_int, strict=True)
-                 for nx, nu, nz, np_ in [sizes[k]]) + 2 * 2
-    assert data["baseline"]["n_var"] == n_base
+    assert data["baseline"]["n_var"] == nlp_size(lambda n: 2 * n + 1)
     assert data["baseline_ratio"] > 0 and data["baseline_cpu_ratio"] > 0
     assert 0 <= data["cached_build_s"] < cold["build_time_s"]
 

@@ -183,23 +183,20 @@ def _local_derivatives(blk: IntervalBlock, obj_scale: float) -> _Local:
     )
 
 
-def _rest_is_sx(nlp: NLP) -> bool:
-    """Whether the rest block expands to SX (then its derivatives can be generated as C)."""
+def _rest_expanded(nlp: NLP) -> ca.Function | None:
+    """The rest block's Function expanded to SX (then its derivatives can be generated as C),
+    or None when it holds MX-only operations."""
     try:
-        nlp.rest.function.expand()
+        return nlp.rest.function.expand()
     except RuntimeError:
-        return False
-    return True
+        return None
 
 
 def _rest_derivatives(nlp: NLP) -> _Local:
     """Derivatives of the rest block on the whole decision vector (``frac`` unused)."""
-    fn = nlp.rest.function
-    sym = ca.SX
-    try:
-        fn = fn.expand()
-    except RuntimeError:
-        sym = ca.MX
+    fn = _rest_expanded(nlp)
+    sym = ca.SX if fn is not None else ca.MX
+    fn = fn if fn is not None else nlp.rest.function
     v = sym.sym("v", nlp.n_var)
     frac = sym.sym("frac", 0, 1)
     lam = sym.sym("lam", fn.numel_out(1))
@@ -357,7 +354,7 @@ def _fingerprint(parts: list[str], cc: str) -> str:
     h = hashlib.sha256()
     try:
         code = "".join(inspect.getsource(f) for f in (_local_derivatives, _rest_derivatives,
-                                                      _source, _renamed))
+                                                      _rest_expanded, _source, _renamed))
     except (OSError, TypeError):  # pragma: no cover - no source files: no index hits
         code = f"{os.getpid()}-{id(h)}"
     for part in (*parts, ca.__version__, os.path.basename(cc), " ".join(cc_flags()), _platform(),
@@ -490,7 +487,7 @@ def structured_derivatives(nlp: NLP, parallel: str = "serial",
     makers: dict[str, Callable[[], _Local]] = {
         blk.phase: functools.partial(_local_derivatives, blk, obj_scale) for blk in nlp.blocks}
     parts = {blk.phase: _describe(blk, obj_scale) for blk in nlp.blocks}
-    if _rest_is_sx(nlp):  # expanded: can be generated too
+    if _rest_expanded(nlp) is not None:  # expanded: can be generated too
         makers[REST] = functools.partial(_rest_derivatives, nlp)
         parts[REST] = ["rest", nlp.rest.function.serialize(), str(nlp.n_var)]
     # the compiled libraries found in the cache come with their sparsity patterns: only the
