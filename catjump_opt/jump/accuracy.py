@@ -13,11 +13,18 @@ rad per interval; errors of 1e-2 and more mean the mesh is too coarse for the mo
 light distal links with joint friction have ~1 ms time constants).
 
 Integration: classical RK4 with ``substeps`` steps per interval (default 40; the stiff links
-need steps well below 3 ms, which every mesh here gives).
+need steps well below 3 ms, which every mesh here gives).  The dynamics are the view's KKT
+system solved by symbolic Cholesky factorisations (:func:`view_forward_dynamics_sx`, equal to
+the model's MX QR solve to rounding), compiled from the derivatives' on-disk cache when it
+holds them (``codegen``, :func:`catjump_opt.ocp.assembly.compiled_functions`), with the RK4
+steps around them in SX: the wall jump's check then takes ~0.2 s instead of 0.65-0.9 s on the
+model's MX dynamics (the fallback when the cache lacks them; measured 2026-12-23).
 """
 
 from __future__ import annotations
 
+import functools
+import inspect
 from dataclasses import dataclass
 
 import casadi as ca
@@ -25,7 +32,9 @@ import numpy as np
 
 from catjump_opt.jump.phases import n_torque_states
 from catjump_opt.jump.problem import JumpProblem
+from catjump_opt.ocp.assembly import compiled_functions
 from catjump_opt.rk4 import linear_input_rk4
+from catjump_opt.sim.fast_dynamics import chol, chol_solve
 
 
 @dataclass(frozen=True)
@@ -57,10 +66,72 @@ class IntervalErrors:
                 "max_velocity": float(self.velocity.max(initial=0.0))}
 
 
-def _rk4_step(fd: ca.Function, n: int, p: np.ndarray) -> ca.Function:
-    """One RK4 step of ``[q, dq]' = [dq, fd(q, dq, tau)]`` with tau linear over the step."""
-    return linear_input_rk4(lambda x, tau: ca.vertcat(x[n:], fd(x[:n], x[n:], tau, p)[0]),
-                            2 * n, 6)
+def view_forward_dynamics_sx(view, mode) -> ca.Function:
+    """SX ``(q_v (n), dq_v (n), tau (6), p) -> ddq_v (n)`` of a coordinate view in ``mode``.
+
+    The same equations as ``view.forward_dynamics(mode)`` (``[M J^T; J 0] [ddq; lam] =
+    [f; -dJ dq]``, ``f = B tau + Q_fric - C dq - G``), solved by the Schur complement with
+    symbolic Cholesky factorisations of the SPD ``M`` and ``X = J M^-1 J^T`` (no rows: a
+    pinned stance or a flight) instead of an MX QR node: a plain SX expression that compiles.
+    Units: rad, m, s, N·m.
+    """
+    qv = ca.SX.sym("qv", view.n)
+    dqv = ca.SX.sym("dqv", view.n)
+    tau = ca.SX.sym("tau", 6)
+    p = ca.SX.sym("p", view.n_params)
+    Jf, dJf, _ = view.contact(mode)
+    J = Jf(qv, p)
+    f = (view.B(qv, p) @ tau + view.friction(mode)(qv, dqv, p)
+         - view.Cdq(qv, dqv, p) - view.G(qv, p))
+    L = chol(view.M(qv, p))
+    ddq = chol_solve(L, f)
+    if J.shape[0]:
+        MiJt = chol_solve(L, J.T)
+        lam = chol_solve(chol(J @ MiJt), J @ ddq + dJf(qv, dqv, p))
+        ddq = ddq - MiJt @ lam
+    return ca.Function(f"fd_sx_{view.name}_{mode.ident}", [qv, dqv, tau, p], [ddq],
+                       ["qv", "dqv", "tau", "p"], ["ddqv"])
+
+
+def _rk4_step(fd: ca.Function, n: int, n_p: int) -> ca.Function:
+    """One RK4 step ``(x, tau0, tau1, h, p) -> x(h)`` of ``[q, dq]' = [dq, ddq]`` with
+    ``ddq`` the first output of ``fd(q, dq, tau, p)`` and tau linear over the step.
+
+    SX around a compiled ``fd`` (calls into it: the step's own arithmetic then costs ~1 us
+    instead of ~100 us in the MX virtual machine), MX around the model's MX dynamics.
+    """
+    sym = ca.MX if fd.is_a("MXFunction") else ca.SX
+    return linear_input_rk4(
+        lambda x, tau, p: ca.vertcat(x[n:], fd.call([x[:n], x[n:], tau, p])[0]),
+        2 * n, 6, n_p=n_p, sym=sym)
+
+
+@functools.lru_cache(maxsize=1)
+def _dynamics_code() -> str:
+    """The source of the functions that build the compiled dynamics (part of its cache key)."""
+    return "".join(inspect.getsource(f) for f in (view_forward_dynamics_sx, chol, chol_solve))
+
+
+def _steps(todo, codegen: str | None) -> dict[str, ca.Function]:
+    """Per phase, its RK4 step ``(x, tau0, tau1, h, p) -> x(h)``, on the compiled dynamics
+    (:func:`view_forward_dynamics_sx`) when the cache has them, else on the model's MX KKT
+    solve (faster in the virtual machines than the SX expression).
+
+    The cache is looked up by the serialized MX dynamics (the model) and the code that builds
+    the SX ones, so that a hit builds no expression.  (A whole compiled RK4 step would be
+    2.5x faster again, 0.04 instead of 0.1 s for the wall jump's check, but 27k instructions
+    per view take ~30 s of gcc -O1 instead of ~5 s.)
+    """
+    mx, makers, parts = {}, {}, {}
+    for pm, _ in todo:
+        key = f"{pm.view.name}.{pm.mode.ident}"
+        if key not in mx:
+            mx[key] = pm.view.forward_dynamics(pm.mode)
+            makers[key] = functools.partial(view_forward_dynamics_sx, pm.view, pm.mode)
+            parts[key] = ["view_forward_dynamics", mx[key].serialize(), _dynamics_code()]
+    got = compiled_functions(makers, parts, codegen)
+    return {pm.name: _rk4_step(got.get(k, mx[k]), pm.n, pm.view.n_params) for pm, _ in todo
+            for k in [f"{pm.view.name}.{pm.mode.ident}"]}
 
 
 def _view_params(result, pm, spec) -> np.ndarray:
@@ -69,19 +140,21 @@ def _view_params(result, pm, spec) -> np.ndarray:
                     dtype=float)
 
 
-def _chained(step: ca.Function, nx: int, substeps: int) -> ca.Function:
-    """``(x0 (nx), taus (6, substeps + 1), h) -> x`` after ``substeps`` RK4 steps of ``step``."""
-    x0 = ca.MX.sym("x0", nx)
-    taus = ca.MX.sym("taus", 6, substeps + 1)
-    h = ca.MX.sym("h")
+def _chained(step: ca.Function, nx: int, substeps: int, p: np.ndarray) -> ca.Function:
+    """``(x0 (nx), taus (6, substeps + 1), h) -> x`` after ``substeps`` RK4 steps of ``step``
+    with the parameters ``p``."""
+    sym = ca.MX if step.is_a("MXFunction") else ca.SX
+    x0 = sym.sym("x0", nx)
+    taus = sym.sym("taus", 6, substeps + 1)
+    h = sym.sym("h")
     x = x0
     for k in range(substeps):
-        x = step(x, taus[:, k], taus[:, k + 1], h)
+        x = step(x, taus[:, k], taus[:, k + 1], h, p)
     return ca.Function("rk4_chain", [x0, taus, h], [x])
 
 
 def integration_errors(problem: JumpProblem, result, substeps: int = 40,
-                       phases=None) -> dict[str, IntervalErrors]:
+                       phases=None, codegen: str | None = None) -> dict[str, IntervalErrors]:
     """Per phase, the local defect of every mesh interval (see the module docstring).
 
     Parameters
@@ -93,17 +166,20 @@ def integration_errors(problem: JumpProblem, result, substeps: int = 40,
         RK4 steps per interval.
     phases : sequence of str, optional
         Only these phases (default all).
+    codegen : {"off", "auto", "on"}, optional
+        Compiled dynamics (:func:`catjump_opt.ocp.assembly.compiled_functions`); default
+        ``$CATJUMP_CODEGEN``, else ``"auto"`` (the cache's libraries, never compiling).
     """
     nt = n_torque_states(problem.config)
     out: dict[str, IntervalErrors] = {}
-    for pm, spec in zip(problem.phases, problem.spec.phases, strict=True):
-        if phases is not None and pm.name not in phases:
-            continue
+    todo = [(pm, spec) for pm, spec in zip(problem.phases, problem.spec.phases, strict=True)
+            if phases is None or pm.name in phases]
+    steps = _steps(todo, codegen)
+    for pm, spec in todo:
         seg = result.trajectory.segment(pm.name)
         n = pm.n
         p = _view_params(result, pm, spec)
-        fd = pm.view.forward_dynamics(pm.mode)
-        step = _rk4_step(fd, n, p)
+        step = steps[pm.name]
         frac = np.asarray(spec.mesh_fractions(), dtype=float)
         T = seg.tf - seg.t0
         edges = seg.t0 + T * np.concatenate([[0.0], np.cumsum(frac)])
@@ -122,7 +198,7 @@ def integration_errors(problem: JumpProblem, result, substeps: int = 40,
         ts = a[:, None] + (b - a)[:, None] * s[None, :]
         taus = torque(ts.ravel()).reshape(len(a), substeps + 1, 6)
         h = (b - a) / substeps
-        xx = _chained(step, 2 * n, substeps).map(len(a))(
+        xx = _chained(step, 2 * n, substeps, p).map(len(a))(
             xa.T, taus.transpose(2, 0, 1).reshape(6, -1), h[None, :])
         e = np.array(xx).T - xb
         pos = np.abs(e[:, :n]).max(axis=1)

@@ -81,7 +81,8 @@ class JumpSolution:
     def resolution(self) -> dict[str, Any]:
         """Worst local re-integration defect per phase [rad, m] (:mod:`jump.accuracy`).
 
-        Computed once per solution (about 0.25 s for the wall jump); a failed re-integration
+        Computed once per solution (about 0.3 s for the wall jump with compiled dynamics in the
+        cache, 0.8 s without, see :mod:`jump.accuracy`); a failed re-integration
         gives ``nan``.  Also each phase's angular-momentum balance (about the stance toe, or
         the centre of mass in flight; :func:`jump.accuracy.phase_momentum_balance`,
         ``max_momentum_drift`` [N·m·s]).

@@ -344,6 +344,17 @@ def _describe(blk: IntervalBlock, obj_scale: float) -> list[str]:
             np.asarray(blk.var_scale, dtype=float).tobytes().hex()]
 
 
+@functools.lru_cache(maxsize=1)
+def _generator_code() -> str:
+    """The source of this module's functions that differentiate and generate (part of every
+    index fingerprint: a change of them is a cache miss).  Read once per process."""
+    try:
+        return "".join(inspect.getsource(f) for f in (_local_derivatives, _rest_derivatives,
+                                                      _rest_expanded, _source, _renamed))
+    except (OSError, TypeError):  # pragma: no cover - no source files: no index hits
+        return f"no-source-{os.getpid()}-{id(_local_derivatives)}"
+
+
 def _fingerprint(parts: list[str], cc: str) -> str:
     """Cheap key of what a generated source depends on (the index of the cache).
 
@@ -352,13 +363,8 @@ def _fingerprint(parts: list[str], cc: str) -> str:
     generates: computing it costs milliseconds, generating the source about 0.2 s a phase.
     """
     h = hashlib.sha256()
-    try:
-        code = "".join(inspect.getsource(f) for f in (_local_derivatives, _rest_derivatives,
-                                                      _rest_expanded, _source, _renamed))
-    except (OSError, TypeError):  # pragma: no cover - no source files: no index hits
-        code = f"{os.getpid()}-{id(h)}"
     for part in (*parts, ca.__version__, os.path.basename(cc), " ".join(cc_flags()), _platform(),
-                 code):
+                 _generator_code()):
         h.update(part.encode())
         h.update(b"\0")
     return h.hexdigest()
@@ -429,6 +435,78 @@ def _compiled_locals(makers: dict[str, Callable[[], _Local]], parts: dict[str, l
                              hess_sp=sps["hess"]),
                       str(lib))
     return out
+
+
+#: Name of the one function inside a library of :func:`compiled_functions`.
+_CG_SINGLE = "cj_function"
+
+
+def compiled_functions(makers: dict[str, Callable[[], ca.Function]],
+                       parts: dict[str, list[str]], mode: str | None = None
+                       ) -> dict[str, ca.Function]:
+    """Compiled SX Functions from the same on-disk cache as the derivatives.
+
+    For numerical helpers evaluated many times outside the NLP (the resolution check's RK4
+    steps).  ``makers[name]()`` builds the SX Function, ``parts[name]`` describes everything
+    it depends on (strings: serialized model Functions, the code that builds it): the index
+    (``index/<fingerprint>`` of the parts, the compiler, flags and versions) then finds a
+    library without building the expression.  The generated source is the Function renamed
+    (equal expressions share one library) with common subexpressions merged, keyed by
+    :func:`_key`.  ``mode`` as for :func:`structured_derivatives` (default
+    :func:`default_codegen`): ``"auto"`` takes only what the cache holds, ``"on"`` compiles
+    what it lacks (in parallel), ``"off"`` nothing.
+
+    Returns
+    -------
+    dict of str -> casadi.Function
+        The compiled Functions (``casadi.external``) of the names that have a library; the
+        others are absent.
+
+    Raises
+    ------
+    CatjumpError
+        ``mode="on"`` without a C compiler or with a failed compilation; a bad mode or
+        ``$CATJUMP_CC_OPT``.
+    """
+    mode = default_codegen() if mode is None else mode
+    if mode not in CODEGEN_MODES:
+        raise CatjumpError(f"codegen: expected one of {CODEGEN_MODES}, got {mode!r}")
+    if mode == "off" or not makers:
+        return {}
+    cc_flags()
+    cc = compiler()
+    if cc is None:
+        if mode == "on":
+            raise CatjumpError("codegen='on' needs a C compiler (set $CC)")
+        return {}
+    folder = cache_dir()
+    index = folder / "index"
+    if mode == "auto" and not index.is_dir():
+        return {}
+    prints = {name: _fingerprint(["single", *parts[name]], cc) for name in makers}
+    libs: dict[str, Path] = {}
+    missing: dict[str, str] = {}
+    new_entries: dict[str, str] = {}
+    for name, fp in prints.items():
+        entry = _index_entry(index / fp)
+        if entry is not None and (folder / f"{entry[0]}.so").is_file():
+            libs[name] = folder / f"{entry[0]}.so"
+        elif mode == "on":
+            cg = ca.CodeGenerator("catjump_function.c")
+            cg.add(_renamed(makers[name](), _CG_SINGLE))
+            src = cg.dump()
+            key = _key(src, cc)
+            libs[name] = folder / f"{key}.so"
+            new_entries[name] = json.dumps({"key": key, "sparsity": {}})
+            if not libs[name].is_file():
+                missing[key] = src
+    if missing:
+        _compile_all(missing, cc, folder)
+    if new_entries:
+        index.mkdir(parents=True, exist_ok=True)
+        for name, text in new_entries.items():
+            _write_atomic(index / prints[name], text)
+    return {name: ca.external(_CG_SINGLE, str(lib)) for name, lib in libs.items()}
 
 
 def _write_atomic(path: Path, text: str) -> None:

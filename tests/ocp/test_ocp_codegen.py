@@ -247,3 +247,27 @@ def test_mumps_memory_option_keeps_the_iterates():
     np.testing.assert_allclose(a.x_nlp, b.x_nlp, rtol=1e-8, atol=1e-9)  # far below tol
     np.testing.assert_array_equal(a.x_nlp, c.x_nlp)  # deterministic
 
+
+
+@needs_cc
+def test_compiled_functions_cache_by_description():
+    """``compiled_functions``: ``auto`` takes only the cache, ``on`` compiles, a later lookup
+    finds the library by the description alone (the maker is not called), ``off`` nothing."""
+    x = ca.SX.sym("x", 3)
+    fn = ca.Function("f", [x], [ca.vertcat(ca.sin(x[0]) * x[1], ca.exp(x[2]) - x[0] ** 2)])
+    parts = {"f": ["test-f", fn.serialize()]}
+
+    def not_called():
+        raise AssertionError("a cache hit must not build the Function")
+
+    assert assembly.compiled_functions({"f": lambda: fn}, parts, "auto") == {}
+    got = assembly.compiled_functions({"f": lambda: fn}, parts, "on")
+    assert got["f"].is_a("External")
+    hit = assembly.compiled_functions({"f": not_called}, parts, "auto")
+    for v in ([0.3, -1.2, 0.7], [2.0, 0.5, -3.0]):
+        np.testing.assert_allclose(_dense(hit["f"](v)), _dense(fn(v)), rtol=1e-14, atol=1e-15)
+    assert assembly.compiled_functions({"f": not_called}, parts, "off") == {}
+    other = {"f": ["test-f", "another model"]}
+    assert assembly.compiled_functions({"f": not_called}, other, "auto") == {}
+    with pytest.raises(CatjumpError, match="codegen"):
+        assembly.compiled_functions({"f": lambda: fn}, parts, "always")
