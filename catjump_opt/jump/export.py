@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 
 from catjump_opt.io import robot_segment
@@ -23,21 +24,29 @@ def robot_trajectory(problem: JumpProblem, view_traj: Trajectory) -> Trajectory:
         view = pm.view
         n = view.n
         p = np.array([seg.params[k] for k in ("X", "Y")]) if view.pinned else np.zeros(0)
-        force_fn = pm.toe_forces()
         N = seg.t.size
-        Q, DQ, DDQ, F = (np.zeros((N, 12)), np.zeros((N, 12)), np.zeros((N, 12)),
-                         np.zeros((N, 4)))
-        for i in range(N):
-            qv, dqv, ddqv = seg.x[i, :n], seg.x[i, n : 2 * n], seg.z[i, :n]
-            Q[i], DQ[i], DDQ[i] = view.state_to_redundant(qv, dqv, ddqv, p)
-            if force_fn is not None:
-                fF, fR = force_fn(qv, dqv, seg.z[i, : n + pm.n_lambda], p)
-                F[i, 0:2] = np.array(fF).ravel()
-                F[i, 2:4] = np.array(fR).ravel()
+        qv, dqv, zz = seg.x[:, :n].T, seg.x[:, n: 2 * n].T, seg.z[:, : n + pm.n_lambda].T
+        Q, DQ, DDQ = (np.array(v).T for v in _to_redundant(view).map(N)(qv, dqv, zz[:n], p))
+        F = np.zeros((N, 4))
+        force_fn = pm.toe_forces()
+        if force_fn is not None:
+            fF, fR = force_fn.map(N)(qv, dqv, zz, p)
+            F[:, 0:2] = np.array(fF).T
+            F[:, 2:4] = np.array(fR).T
         params = {k: float(v) for k, v in seg.params.items()}
         tau = seg.x[:, 2 * n : 2 * n + 6] if seg.x.shape[1] > 2 * n else seg.u
         segs.append(robot_segment(pm.name, seg.t, Q, DQ, DDQ, tau, F, seg.knot, params))
     return Trajectory(tuple(segs))
+
+
+def _to_redundant(view) -> ca.Function:
+    """``(q_v, dq_v, ddq_v, p) -> (q, dq, ddq)`` (12 each) of a view, one column per row: the
+    same map as ``view.state_to_redundant``, as one Function to map over a segment's rows."""
+    qv, dqv, ddqv = (ca.SX.sym(k, view.n) for k in ("qv", "dqv", "ddqv"))
+    p = ca.SX.sym("p", view.n_params)
+    T = view.T(qv, p)
+    return ca.Function("to_redundant", [qv, dqv, ddqv, p],
+                       [view.to_redundant(qv, p), T @ dqv, T @ ddqv + view.dT_dq(qv, dqv, p)])
 
 
 def contacts_of(problem: JumpProblem) -> dict[str, tuple[str | None, str | None]]:
