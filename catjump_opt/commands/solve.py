@@ -73,9 +73,10 @@ def run(args) -> int:
         print(f"derivatives: compiled C for {len(r.compiled_blocks)} blocks (the cache)")
     else:
         print("derivatives: CasADi's virtual machine; `CATJUMP_CODEGEN=on catjump solve ...` "
-              "compiles them once (about 45 s of gcc); later solves of this model (any "
-              "floor, wall or roof) evaluate them about 10x faster (the wall jump's cold "
-              "solve: 3.6 -> 1.5 s)")
+              "compiles them once (the wall jump: 45-95 s of gcc, by machine); later solves "
+              "of this model (any floor, wall or roof) evaluate them about 10x faster (the "
+              "wall jump's cold solve: 3.6 -> 1.5 s on the machine of docs/performance.md's "
+              "tenth round)")
     print(f"worst violation: {v.value:.2e} in {v.phase}, node {v.node}, "
           f"{v.constraint} [{v.component}]")
     for ph in sol.phase_times():

@@ -44,9 +44,8 @@ def test_mapped_conversion_equals_the_row_by_row_one(wall_jump):
             np.testing.assert_allclose(rs.z[i, :12], ddq, rtol=1e-12, atol=1e-9)
             if forces is not None:
                 fF, fR = forces(vs.x[i, :n], vs.x[i, n:2 * n], vs.z[i, :n + pm.n_lambda], p)
-                np.testing.assert_allclose(rs.z[i, 12:16],
-                                           np.concatenate([np.array(fF).ravel(), np.array(fR).ravel()]),
-                                           rtol=1e-12, atol=1e-9)
+                f = np.concatenate([np.array(fF).ravel(), np.array(fR).ravel()])
+                np.testing.assert_allclose(rs.z[i, 12:16], f, rtol=1e-12, atol=1e-9)
             else:
                 assert not np.any(rs.z[i, 12:16])
         if pm.view.pinned:  # the pinned toe sits on its anchor on every row
