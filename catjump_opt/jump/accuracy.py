@@ -97,8 +97,9 @@ def _rk4_step(fd: ca.Function, n: int, n_p: int) -> ca.Function:
     """One RK4 step ``(x, tau0, tau1, h, p) -> x(h)`` of ``[q, dq]' = [dq, ddq]`` with
     ``ddq`` the first output of ``fd(q, dq, tau, p)`` and tau linear over the step.
 
-    SX around a compiled ``fd`` (calls into it: the step's own arithmetic then costs ~1 us
-    instead of ~100 us in the MX virtual machine), MX around the model's MX dynamics.
+    SX around a compiled ``fd`` (calls into it; MX steps around it left the wall jump's check
+    at 0.28 s instead of 0.2 s: the MX virtual machine's own arithmetic), MX around the model's
+    MX dynamics.
     """
     sym = ca.MX if fd.is_a("MXFunction") else ca.SX
     return linear_input_rk4(
@@ -118,9 +119,9 @@ def _steps(todo, codegen: str | None) -> dict[str, ca.Function]:
     solve (faster in the virtual machines than the SX expression).
 
     The cache is looked up by the serialized MX dynamics (the model) and the code that builds
-    the SX ones, so that a hit builds no expression.  (A whole compiled RK4 step would be
-    2.5x faster again, 0.04 instead of 0.1 s for the wall jump's check, but 27k instructions
-    per view take ~30 s of gcc -O1 instead of ~5 s.)
+    the SX ones, so that a hit builds no expression.  (A whole compiled RK4 step measured no
+    faster, 0.19 s for the wall jump's check, and its 27k instructions per view take ~30 s of
+    gcc -O1 instead of ~5 s.)
     """
     mx, makers, parts = {}, {}, {}
     for pm, _ in todo:
