@@ -81,8 +81,7 @@ def view_forward_dynamics_sx(view, mode) -> ca.Function:
     p = ca.SX.sym("p", view.n_params)
     Jf, dJf, _ = view.contact(mode)
     J = Jf(qv, p)
-    f = (view.B(qv, p) @ tau + view.friction(mode)(qv, dqv, p)
-         - view.Cdq(qv, dqv, p) - view.G(qv, p))
+    f = view.applied_force(mode, qv, dqv, tau, p)
     L = chol(view.M(qv, p))
     ddq = chol_solve(L, f)
     if J.shape[0]:

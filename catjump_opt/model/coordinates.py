@@ -209,14 +209,19 @@ class CoordinateView:
         Jf, dJf, _ = self.contact(mode)
         J = Jf(qv, p)
         k = J.shape[0]
-        rhs = (self.B(qv, p) @ tau + self.friction(mode)(qv, dqv, p)
-               - self.Cdq(qv, dqv, p) - self.G(qv, p))
+        rhs = self.applied_force(mode, qv, dqv, tau, p)
         K = ca.vertcat(ca.horzcat(self.M(qv, p), J.T), ca.horzcat(J, ca.MX.zeros(k, k)))
         sol = ca.solve(K, ca.vertcat(rhs, -dJf(qv, dqv, p)), "qr")
         return ca.Function(
             f"fd_{self.name}_{mode.ident}", [qv, dqv, tau, p], [sol[: self.n], sol[self.n :]],
             ["qv", "dqv", "tau", "p"], ["ddqv", "lam_v"],
         )
+
+    def applied_force(self, mode: ContactMode, qv, dqv, tau, p):
+        """``f = B tau + Q_fric - C dq - G`` (n) on CasADi symbols or values: the right-hand
+        side of ``M ddq_v + J_v^T lam_v = f`` [N, N·m]."""
+        return (self.B(qv, p) @ tau + self.friction(mode)(qv, dqv, p)
+                - self.Cdq(qv, dqv, p) - self.G(qv, p))
 
     def implicit_dynamics(self, mode: ContactMode) -> ca.Function:
         """Residual ``(q_v, dq_v, ddq_v, tau, lam_v, p) -> r (n)`` of the equations of motion.

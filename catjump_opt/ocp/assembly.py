@@ -380,6 +380,53 @@ def _index_entry(path: Path) -> tuple[str, dict[str, ca.Sparsity]] | None:
         return None
 
 
+def _cache_folder(mode: str) -> tuple[str, Path] | None:
+    """``(compiler, cache folder)`` when ``mode`` may use the cache, else None (``off``; no
+    compiler under ``auto``; ``auto`` with no index yet).  ``on`` without a compiler raises."""
+    if mode == "off":
+        return None
+    cc = compiler()
+    if cc is None:
+        if mode == "on":
+            raise CatjumpError("codegen='on' needs a C compiler (set $CC)")
+        return None
+    folder = cache_dir()
+    if mode == "auto" and not (folder / "index").is_dir():
+        return None
+    return cc, folder
+
+
+def _libraries(prints: dict[str, str], generate: Callable[[str], tuple[str, dict]], mode: str,
+               cc: str, folder: Path) -> dict[str, tuple[Path, dict[str, ca.Sparsity]]]:
+    """Name -> (library, sparsity patterns) of the items found in the index or, with ``on``,
+    generated (``generate(name) -> (C source, patterns)``), compiled when the library is not
+    in the cache yet, and recorded in the index (``index/<fingerprint>``: source key and
+    patterns)."""
+    index = folder / "index"
+    found: dict[str, tuple[Path, dict[str, ca.Sparsity]]] = {}
+    missing: dict[str, str] = {}
+    new_entries: dict[str, str] = {}
+    for name, fp in prints.items():
+        entry = _index_entry(index / fp)
+        if entry is not None and (folder / f"{entry[0]}.so").is_file():
+            found[name] = (folder / f"{entry[0]}.so", entry[1])
+        elif mode == "on":
+            src, sps = generate(name)
+            key = _key(src, cc)
+            found[name] = (folder / f"{key}.so", sps)
+            new_entries[name] = json.dumps(
+                {"key": key, "sparsity": {k: sp.serialize() for k, sp in sps.items()}})
+            if not found[name][0].is_file():
+                missing[key] = src
+    if missing:
+        _compile_all(missing, cc, folder)
+    if new_entries:
+        index.mkdir(parents=True, exist_ok=True)
+        for name, text in new_entries.items():
+            _write_atomic(index / prints[name], text)
+    return found
+
+
 def _compiled_locals(makers: dict[str, Callable[[], _Local]], parts: dict[str, list[str]],
                      mode: str) -> dict[str, tuple[_Local, str]]:
     """Name -> (compiled local Functions, library path) for the items that get them.
@@ -392,43 +439,18 @@ def _compiled_locals(makers: dict[str, Callable[[], _Local]], parts: dict[str, l
     only the hits; ``on`` generates the source of every phase the index lacks, compiles the
     libraries not in the cache and records the index entries.
     """
-    if mode == "off" or not makers:
+    where = _cache_folder(mode) if makers else None
+    if where is None:
         return {}
-    cc = compiler()
-    if cc is None:
-        if mode == "on":
-            raise CatjumpError("codegen='on' needs a C compiler (set $CC)")
-        return {}
-    folder = cache_dir()
-    index = folder / "index"
-    if mode == "auto" and not index.is_dir():
-        return {}
-    found: dict[str, tuple[Path, dict[str, ca.Sparsity]]] = {}
-    missing: dict[str, str] = {}
-    new_entries: dict[str, str] = {}
+    cc, folder = where
+
+    def generate(phase: str) -> tuple[str, dict]:
+        loc = makers[phase]()
+        return _source(loc), {"grad": loc.grad_sp, "jac": loc.jac_sp, "hess": loc.hess_sp}
+
     prints = {name: _fingerprint(parts[name], cc) for name in makers}
-    for phase, fp in prints.items():
-        entry = _index_entry(index / fp)
-        if entry is not None and (folder / f"{entry[0]}.so").is_file():
-            found[phase] = (folder / f"{entry[0]}.so", entry[1])
-        elif mode == "on":
-            loc = makers[phase]()
-            src = _source(loc)
-            key = _key(src, cc)
-            sps = {"grad": loc.grad_sp, "jac": loc.jac_sp, "hess": loc.hess_sp}
-            found[phase] = (folder / f"{key}.so", sps)
-            new_entries[phase] = json.dumps(
-                {"key": key, "sparsity": {k: sp.serialize() for k, sp in sps.items()}})
-            if not found[phase][0].is_file():
-                missing[key] = src
-    if missing:
-        _compile_all(missing, cc, folder)
-    if new_entries:
-        index.mkdir(parents=True, exist_ok=True)
-        for phase, text in new_entries.items():
-            _write_atomic(index / prints[phase], text)
     out = {}
-    for phase, (lib, sps) in found.items():
+    for phase, (lib, sps) in _libraries(prints, generate, mode, cc, folder).items():
         ext = {kind: ca.external(name, str(lib)) for kind, name in _CG_NAMES.items()}
         out[phase] = (_Local(grad=ext["grad"], jac=ext["jac"], hess=ext["hess"],
                              val=ext["val"], grad_sp=sps["grad"], jac_sp=sps["jac"],
@@ -446,12 +468,12 @@ def compiled_functions(makers: dict[str, Callable[[], ca.Function]],
                        ) -> dict[str, ca.Function]:
     """Compiled SX Functions from the same on-disk cache as the derivatives.
 
-    For numerical helpers evaluated many times outside the NLP (the resolution check's RK4
-    steps).  ``makers[name]()`` builds the SX Function, ``parts[name]`` describes everything
-    it depends on (strings: serialized model Functions, the code that builds it): the index
-    (``index/<fingerprint>`` of the parts, the compiler, flags and versions) then finds a
-    library without building the expression.  The generated source is the Function renamed
-    (equal expressions share one library) with common subexpressions merged, keyed by
+    For numerical helpers evaluated many times outside the NLP (the resolution check's
+    dynamics).  ``makers[name]()`` builds the SX Function, ``parts[name]`` describes
+    everything it depends on (strings: serialized model Functions, the code that builds it):
+    the index (``index/<fingerprint>`` of the parts, the compiler, flags and versions) then
+    finds a library without building the expression.  The generated source is the Function
+    renamed (equal expressions share one library) with common subexpressions merged, keyed by
     :func:`_key`.  ``mode`` as for :func:`structured_derivatives` (default
     :func:`default_codegen`): ``"auto"`` takes only what the cache holds, ``"on"`` compiles
     what it lacks (in parallel), ``"off"`` nothing.
@@ -471,42 +493,21 @@ def compiled_functions(makers: dict[str, Callable[[], ca.Function]],
     mode = default_codegen() if mode is None else mode
     if mode not in CODEGEN_MODES:
         raise CatjumpError(f"codegen: expected one of {CODEGEN_MODES}, got {mode!r}")
-    if mode == "off" or not makers:
+    if mode != "off":
+        cc_flags()
+    where = _cache_folder(mode) if makers else None
+    if where is None:
         return {}
-    cc_flags()
-    cc = compiler()
-    if cc is None:
-        if mode == "on":
-            raise CatjumpError("codegen='on' needs a C compiler (set $CC)")
-        return {}
-    folder = cache_dir()
-    index = folder / "index"
-    if mode == "auto" and not index.is_dir():
-        return {}
+    cc, folder = where
+
+    def generate(name: str) -> tuple[str, dict]:
+        cg = ca.CodeGenerator("catjump_function.c")
+        cg.add(_renamed(makers[name](), _CG_SINGLE))
+        return cg.dump(), {}
+
     prints = {name: _fingerprint(["single", *parts[name]], cc) for name in makers}
-    libs: dict[str, Path] = {}
-    missing: dict[str, str] = {}
-    new_entries: dict[str, str] = {}
-    for name, fp in prints.items():
-        entry = _index_entry(index / fp)
-        if entry is not None and (folder / f"{entry[0]}.so").is_file():
-            libs[name] = folder / f"{entry[0]}.so"
-        elif mode == "on":
-            cg = ca.CodeGenerator("catjump_function.c")
-            cg.add(_renamed(makers[name](), _CG_SINGLE))
-            src = cg.dump()
-            key = _key(src, cc)
-            libs[name] = folder / f"{key}.so"
-            new_entries[name] = json.dumps({"key": key, "sparsity": {}})
-            if not libs[name].is_file():
-                missing[key] = src
-    if missing:
-        _compile_all(missing, cc, folder)
-    if new_entries:
-        index.mkdir(parents=True, exist_ok=True)
-        for name, text in new_entries.items():
-            _write_atomic(index / prints[name], text)
-    return {name: ca.external(_CG_SINGLE, str(lib)) for name, lib in libs.items()}
+    return {name: ca.external(_CG_SINGLE, str(lib))
+            for name, (lib, _) in _libraries(prints, generate, mode, cc, folder).items()}
 
 
 def _write_atomic(path: Path, text: str) -> None:
