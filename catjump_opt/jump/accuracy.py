@@ -122,16 +122,16 @@ def _steps(todo, codegen: str | None) -> dict[str, ca.Function]:
     faster, 0.19 s for the wall jump's check, and its 27k instructions per view take ~30 s of
     gcc -O1 instead of ~5 s.)
     """
-    mx, makers, parts = {}, {}, {}
-    for pm, _ in todo:
-        key = f"{pm.view.name}.{pm.mode.ident}"
-        if key not in mx:
-            mx[key] = pm.view.forward_dynamics(pm.mode)
-            makers[key] = functools.partial(view_forward_dynamics_sx, pm.view, pm.mode)
-            parts[key] = ["view_forward_dynamics", mx[key].serialize(), _dynamics_code()]
-    got = compiled_functions(makers, parts, codegen)
-    return {pm.name: _rk4_step(got.get(k, mx[k]), pm.n, pm.view.n_params) for pm, _ in todo
-            for k in [f"{pm.view.name}.{pm.mode.ident}"]}
+    keys = {pm.name: f"{pm.view.name}.{pm.mode.ident}" for pm, _ in todo}
+    first = {keys[pm.name]: pm for pm, _ in reversed(todo)}  # one phase per (view, mode)
+    mx = {k: pm.view.forward_dynamics(pm.mode) for k, pm in first.items()}
+    got = compiled_functions(
+        {k: functools.partial(view_forward_dynamics_sx, pm.view, pm.mode)
+         for k, pm in first.items()},
+        {k: ["view_forward_dynamics", mx[k].serialize(), _dynamics_code()] for k in first},
+        codegen)
+    steps = {k: _rk4_step(got.get(k, mx[k]), pm.n, pm.view.n_params) for k, pm in first.items()}
+    return {name: steps[k] for name, k in keys.items()}
 
 
 def _view_params(result, pm, spec) -> np.ndarray:

@@ -380,6 +380,17 @@ def _index_entry(path: Path) -> tuple[str, dict[str, ca.Sparsity]] | None:
         return None
 
 
+def _checked_mode(codegen: str | None) -> str:
+    """``codegen`` (default :func:`default_codegen`), checked; unless ``off``, also
+    ``$CATJUMP_CC_OPT`` (a bad level is an error even when the cache has nothing yet)."""
+    mode = default_codegen() if codegen is None else codegen
+    if mode not in CODEGEN_MODES:
+        raise CatjumpError(f"codegen: expected one of {CODEGEN_MODES}, got {mode!r}")
+    if mode != "off":
+        cc_flags()
+    return mode
+
+
 def _cache_folder(mode: str) -> tuple[str, Path] | None:
     """``(compiler, cache folder)`` when ``mode`` may use the cache, else None (``off``; no
     compiler under ``auto``; ``auto`` with no index yet).  ``on`` without a compiler raises."""
@@ -490,11 +501,7 @@ def compiled_functions(makers: dict[str, Callable[[], ca.Function]],
         ``mode="on"`` without a C compiler or with a failed compilation; a bad mode or
         ``$CATJUMP_CC_OPT``.
     """
-    mode = default_codegen() if mode is None else mode
-    if mode not in CODEGEN_MODES:
-        raise CatjumpError(f"codegen: expected one of {CODEGEN_MODES}, got {mode!r}")
-    if mode != "off":
-        cc_flags()
+    mode = _checked_mode(mode)
     where = _cache_folder(mode) if makers else None
     if where is None:
         return {}
@@ -544,11 +551,7 @@ def structured_derivatives(nlp: NLP, parallel: str = "serial",
     """
     if parallel not in _MAP_MODES:
         raise CatjumpError(f"parallel: expected one of {_MAP_MODES}, got {parallel!r}")
-    mode = default_codegen() if codegen is None else codegen
-    if mode not in CODEGEN_MODES:
-        raise CatjumpError(f"codegen: expected one of {CODEGEN_MODES}, got {mode!r}")
-    if mode != "off":
-        cc_flags()  # a bad $CATJUMP_CC_OPT is an error even when the cache has nothing yet
+    mode = _checked_mode(codegen)
     if nlp.rest is None or any(not b.is_sx for b in nlp.blocks):
         raise CatjumpError("structured derivatives need SX per-interval functions")
     n_var, n_con = nlp.n_var, nlp.n_con
