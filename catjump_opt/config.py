@@ -148,6 +148,13 @@ class ProblemConfig:
         at its interior points only; a flight's landing toe clears the floor and the block at
         the flight's interior points only (the impact puts it on the surface).  Off by
         default (the rows of the shipped configs).
+    drop_implied_floor_rows : bool
+        Leave out the floor rows of the link midpoints whose two ends have floor rows at every
+        point of the phase (``problem.drop_implied_floor_rows``): a link is straight, so those
+        rows are implied and the feasible set is the same, with a smaller KKT system and
+        another Ipopt path (:func:`catjump_opt.jump.phases.implied_floor_points`; on the
+        wall-and-roof jump 714 of 6,034 rows).  ``catjump check`` still checks every point.
+        Off by default.
     normal_force_margin : float
         Lower bound of every stance's normal force, as a fraction of the robot's weight m g,
         at every collocation point except a lift-off (where the force is zero).
@@ -218,6 +225,7 @@ class ProblemConfig:
     torque_rate_weight: float = 0.0
     normal_force_margin: float = 0.0
     regular_switches: bool = False
+    drop_implied_floor_rows: bool = False
     landing_floor_clearance: float = 0.0
     flight_block_margin: float = 0.0
     landing_block_margin: float = 0.0
@@ -375,13 +383,18 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     prob = _table(cfg, "problem", "problem")
     _keys(prob, {"name", "objective", "weights", "transcription", "degree", "landing_margin",
                  "clearance_smoothing", "description", "torque_rate_weight",
-                 "normal_force_margin", "regular_switches", "landing_floor_clearance",
+                 "normal_force_margin", "regular_switches", "drop_implied_floor_rows",
+                 "landing_floor_clearance",
                  "flight_block_margin", "landing_block_margin", "impact_start_forces",
                  "impact_start_cone", "cone_fraction"},
           "problem")
     regular = prob.get("regular_switches", False)
     if not isinstance(regular, bool):
         raise ConfigError("problem.regular_switches", f"expected true or false, got {regular!r}")
+    drop_implied = prob.get("drop_implied_floor_rows", False)
+    if not isinstance(drop_implied, bool):
+        raise ConfigError("problem.drop_implied_floor_rows",
+                          f"expected true or false, got {drop_implied!r}")
     torque_rate_weight = _number(prob.get("torque_rate_weight", 0.0),
                                  "problem.torque_rate_weight", nonneg=True)
     start_forces = prob.get("impact_start_forces", False)
@@ -521,6 +534,7 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
         normal_force_margin=_number(prob.get("normal_force_margin", 0.0),
                                     "problem.normal_force_margin", nonneg=True),
         regular_switches=regular,
+        drop_implied_floor_rows=drop_implied,
         landing_floor_clearance=_number(prob.get("landing_floor_clearance", 0.0),
                                         "problem.landing_floor_clearance", nonneg=True),
         flight_block_margin=_number(prob.get("flight_block_margin", 0.0),

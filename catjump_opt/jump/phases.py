@@ -16,6 +16,7 @@ dynamics: nothing is inverted symbolically, so exact Hessians stay small).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import casadi as ca
@@ -179,7 +180,8 @@ def _scales(pm: PhaseModel, cfg: ProblemConfig):
 
 def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig, landing: str | None = None,
                           final_floor_margin: float = 0.0, block_margin: float = 0.0,
-                          margin_chains: tuple[str, ...] = ()) -> tuple[PathConstraint, ...]:
+                          margin_chains: tuple[str, ...] = (),
+                          drop_implied: bool = False) -> tuple[PathConstraint, ...]:
     """No point of the robot inside the floor or the wall-and-roof block.
 
     All points but the pinned toe: ``y >= floor_y``; block clearance ``>= 0`` — exact
@@ -191,7 +193,8 @@ def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig, landing: str | Non
     ``final_floor_margin > 0`` [m] adds ``y >= floor_y + margin`` at the phase's final point
     (``landing_floor_clearance``).  ``block_margin`` [m]: the points whose name starts with
     one of ``margin_chains`` (``"F"``, ``"R"``, ``"junction"``) keep at least this block
-    clearance (:func:`_block_margin`).
+    clearance (:func:`_block_margin`).  ``drop_implied`` (``problem.drop_implied_floor_rows``):
+    leave out the floor rows that :func:`implied_floor_points` lists (the same feasible set).
     """
     from catjump_opt.model.contact import block_clearance
 
@@ -215,10 +218,12 @@ def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig, landing: str | Non
     f_floor, f_block = sub(x[:n], p)
     k = len(keep)
     rows = [i for i, j in enumerate(keep) if POINT_NAMES[j] != f"{landing}_toe"]
+    implied = implied_floor_points([POINT_NAMES[keep[i]] for i in rows]) if drop_implied else ()
+    floor_rows = [i for i in rows if POINT_NAMES[keep[i]] not in implied]
     out = (
         PathConstraint("floor_clearance",
-                       ca.Function("floor_clearance", [x, u, z, p], [f_floor[rows]]),
-                       np.zeros(len(rows)), np.full(len(rows), np.inf)),
+                       ca.Function("floor_clearance", [x, u, z, p], [f_floor[floor_rows]]),
+                       np.zeros(len(floor_rows)), np.full(len(floor_rows), np.inf)),
         PathConstraint("block_clearance",
                        ca.Function("block_clearance", [x, u, z, p], [f_block[rows]]),
                        np.array([block_margin if POINT_NAMES[keep[i]].split("_")[0]
@@ -237,6 +242,29 @@ def clearance_constraints(pm: PhaseModel, cfg: ProblemConfig, landing: str | Non
                                np.full(k, final_floor_margin), np.full(k, np.inf),
                                where="final"),)
     return out
+
+
+def implied_floor_points(names: Sequence[str]) -> tuple[str, ...]:
+    """The link midpoints among ``names`` whose floor row the rows of their link's ends imply.
+
+    A link is straight, so its midpoint's height is the mean of its ends' heights
+    (:func:`catjump_opt.model.chain.chain_kinematics`): ``y_mid >= floor_y`` follows from
+    ``y >= floor_y`` at both ends.  ``<c>_mid<i>`` joins points ``i - 1`` and ``i`` of the
+    chain's toe, joint 1, joint 2, joint 3 and the junction.  A midpoint is listed only when
+    both of its ends are in ``names`` (the points that have a floor row at every point of
+    the phase).
+    """
+    have = set(names)
+    out = []
+    for name in names:
+        chain, sep, i = name.partition("_mid")
+        if not sep:
+            continue
+        ends = (f"{chain}_toe", f"{chain}_joint1", f"{chain}_joint2", f"{chain}_joint3",
+                "junction")[int(i) - 1 : int(i) + 1]
+        if all(e in have for e in ends):
+            out.append(name)
+    return tuple(out)
 
 
 def _block_margin(pm: PhaseModel, cfg: ProblemConfig, last: bool, landing: str | None,
@@ -380,7 +408,8 @@ def build_phase(pm: PhaseModel, cfg: ProblemConfig, *, last: bool,
     path += list(clearance_constraints(
         pm, cfg, landing if cfg.regular_switches else None,
         cfg.landing_floor_clearance if last else 0.0,
-        *_block_margin(pm, cfg, last, landing, departing)))
+        *_block_margin(pm, cfg, last, landing, departing),
+        drop_implied=cfg.drop_implied_floor_rows))
     if released is not None:
         path.append(released_toe_rising(pm, cfg, released))
 
