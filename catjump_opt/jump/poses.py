@@ -42,9 +42,36 @@ class PoseTarget:
     joints: tuple[float, ...]
 
 
+def pose_key(cfg: ProblemConfig, target: PoseTarget, x0: np.ndarray | None,
+             margin: float) -> str:
+    """Every input of :func:`solve_pose` but the view (the minimal view of ``cfg.robot``)."""
+    start = None if x0 is None else [float(v) for v in np.asarray(x0).ravel()]
+    limits = {c: [list(map(float, b)) for b in cfg.joint_limits[c]] for c in ("F", "R")}
+    return repr((cfg.robot, cfg.env, limits, float(cfg.clearance_smoothing), target, start,
+                 float(margin)))
+
+
 def solve_pose(minimal: CoordinateView, cfg: ProblemConfig, target: PoseTarget,
                x0: np.ndarray | None = None, margin: float = 0.01) -> np.ndarray:
-    """Minimal coordinates (9,) of a key pose; see :class:`PoseTarget`."""
+    """Minimal coordinates (9,) of a key pose; see :class:`PoseTarget`.
+
+    ``minimal`` is the minimal view of ``cfg.robot``.  The result is read from the on-disk
+    cache when the same inputs were solved before (:func:`pose_key`,
+    :mod:`catjump_opt.jump.posture_cache`; ``$CATJUMP_POSTURE_CACHE=off`` disables it).
+    """
+    from catjump_opt.jump import posture_cache
+
+    key = pose_key(cfg, target, x0, margin)
+    cached = posture_cache.load_pose(key)
+    if cached is not None:
+        return cached
+    qm = _solve_pose(minimal, cfg, target, x0, margin)
+    posture_cache.store_pose(key, qm)
+    return qm
+
+
+def _solve_pose(minimal: CoordinateView, cfg: ProblemConfig, target: PoseTarget,
+                x0: np.ndarray | None, margin: float) -> np.ndarray:
     qm = ca.SX.sym("qm", 9)
     q = minimal.to_redundant(qm, ca.SX(0, 1))
     pts = minimal.points(qm, ca.SX(0, 1))

@@ -16,7 +16,7 @@ import pytest
 
 from catjump_opt.bench import with_intervals, with_roof
 from catjump_opt.config import load_config
-from catjump_opt.jump.phases import ENV_NAMES
+from catjump_opt.jump.phases import ENV_NAMES, implied_floor_points
 from catjump_opt.jump.problem import JumpCache, build_jump_problem
 from catjump_opt.jump.solve import solve_jump, transcription_of
 from catjump_opt.model.robot import POINT_NAMES
@@ -83,7 +83,12 @@ def test_clearance_uses_the_parameter_values(cfg):
         pts = np.array(pm.view.points(ca.DM(q), ca.DM(0, 1)))
         got_floor = np.array(floor(x, np.zeros(6), np.zeros(n), env)).ravel()
         got_block = np.array(block(x, np.zeros(6), np.zeros(n), env)).ravel()
-        np.testing.assert_allclose(got_floor, pts[1, rows] - env[0], atol=1e-12)
+        # the midpoints whose floor rows their links' ends imply are left out (see
+        # tests/jump/test_phases.py)
+        implied = (implied_floor_points([POINT_NAMES[k] for k in rows])
+                   if cfg.drop_implied_floor_rows else ())
+        floor_rows = [k for k in rows if POINT_NAMES[k] not in implied]
+        np.testing.assert_allclose(got_floor, pts[1, floor_rows] - env[0], atol=1e-12)
         if landing is not None:
             f = POINT_NAMES.index("F_toe")
             got = np.array(landing(x, np.zeros(6), np.zeros(n), env)).ravel()

@@ -73,3 +73,32 @@ def test_the_cache_can_be_switched_off(setup, tmp_path, monkeypatch):
     posture_cache.store("k", q_direct, "s")
     assert not (tmp_path / "postures").exists()
     assert posture_cache.load("k") is None
+
+
+def test_key_poses_are_read_back_bit_for_bit_and_other_inputs_miss(setup, tmp_path,
+                                                                     monkeypatch):
+    from catjump_opt.jump import poses
+
+    cfg, minimal, _ = setup
+    monkeypatch.setenv("CATJUMP_CACHE_DIR", str(tmp_path))
+    target = poses.PoseTarget("F", (-0.45, 0.5), (-0.37, 0.6), 2.6, (0.0,) * 6)
+    direct = poses._solve_pose(minimal, cfg, target, None, 0.01)
+    q1 = poses.solve_pose(minimal, cfg, target)
+    np.testing.assert_array_equal(q1, direct)
+    assert len(list((tmp_path / "poses").glob("*.json"))) == 1
+
+    def no_ik(*args, **kwargs):
+        raise AssertionError("the pose IK ran although the pose is cached")
+
+    monkeypatch.setattr(poses, "_solve_pose", no_ik)
+    np.testing.assert_array_equal(poses.solve_pose(minimal, cfg, target), direct)
+    # another target, start point, margin or environment is another solve
+    moved = dataclasses.replace(target, com=(-0.36, 0.6))
+    roof = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, roof_y=0.52))
+    for args in ((cfg, moved, None, 0.01), (cfg, target, direct, 0.01),
+                 (cfg, target, None, 0.02), (roof, target, None, 0.01)):
+        with pytest.raises(AssertionError, match="pose IK ran"):
+            poses.solve_pose(minimal, args[0], args[1], args[2], args[3])
+    monkeypatch.setenv("CATJUMP_POSTURE_CACHE", "off")
+    with pytest.raises(AssertionError, match="pose IK ran"):
+        poses.solve_pose(minimal, cfg, target)
