@@ -202,6 +202,10 @@ class ProblemConfig:
         ``mesh`` lengths merged group by group, see :func:`with_intervals`), and the config's
         own mesh is then solved from that solution (mesh continuation,
         :func:`catjump_opt.jump.solve.solve_jump`).
+    warm_predictor : bool
+        ``[solver] warm_predictor`` (default true): a warm start on the same mesh whose
+        bounds changed (a moved roof or wall, a new crouch) is first moved along the previous
+        solution's tangent (:mod:`catjump_opt.ocp.sensitivity`).
     raw : dict
         The config as resolved (for ``solution.json``).
     """
@@ -235,6 +239,7 @@ class ProblemConfig:
     ipopt: Mapping[str, Any] = field(default_factory=dict)
     parallel: str = "serial"
     coarse_start: int = 1
+    warm_predictor: bool = True
     raw: Mapping[str, Any] = field(default_factory=dict)
 
     def plan_mu(self, surface: str) -> float:
@@ -485,7 +490,7 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
         joints = [_number(x, f"initial.joints[{i}]") for i, x in enumerate(joints)]
 
     solver = _table(cfg, "solver", "solver")
-    _keys(solver, {"ipopt", "parallel", "coarse_start"}, "solver")
+    _keys(solver, {"ipopt", "parallel", "coarse_start", "warm_predictor"}, "solver")
     ipopt = solver.get("ipopt", {})
     if not isinstance(ipopt, dict):
         raise ConfigError("solver.ipopt", "expected a table of Ipopt options")
@@ -496,6 +501,9 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     if isinstance(coarse, bool) or not isinstance(coarse, int) or coarse < 1:
         raise ConfigError("solver.coarse_start",
                           f"expected an integer >= 1 (1 = off), got {coarse!r}")
+    predictor = solver.get("warm_predictor", True)
+    if not isinstance(predictor, bool):
+        raise ConfigError("solver.warm_predictor", f"expected true or false, got {predictor!r}")
 
     raw_phases = cfg.get("phases")
     if not isinstance(raw_phases, list) or not raw_phases:
@@ -547,6 +555,7 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
         ipopt=dict(ipopt),
         parallel=parallel,
         coarse_start=coarse,
+        warm_predictor=predictor,
         raw=dict(cfg),
     )
 

@@ -24,6 +24,13 @@ from catjump_opt.trajectory import Trajectory
 
 #: Ipopt options used unless the config's ``[solver.ipopt]`` overrides them.
 DEFAULT_IPOPT = {"max_iter": 1000, "print_level": 0, "tol": 1e-8}
+#: Options of the tangential predictor of a warm start (:mod:`catjump_opt.ocp.sensitivity`).
+#: The primal regularisation 1e-2 acts as a trust region on the jump's scaled variables:
+#: with the engine's 1e-8 the step is dominated by accelerations at the kick's start (where
+#: a friction-cone row leaves the active set), and five warm changes of the wall jump (roof
+#: +-2 cm, +5 cm, wall -2 cm, tau_max -5 %) took 10/12/99/167/24 iterations; with 1e-2
+#: 9/16/14/88/24, without the predictor 16/14/103/119/24 (docs/performance.md, twelfth round).
+WARM_PREDICTOR = {"primal_reg": 1e-2}
 #: Interpolated rows per collocation interval in the exported CSV.
 DENSE_PER_INTERVAL = 4
 
@@ -146,6 +153,7 @@ class JumpSolution:
                 "max_violation": {"value": v.value, "phase": v.phase, "node": v.node,
                                   "constraint": v.constraint, "component": v.component},
                 "coarse_start": None if self.coarse is None else self.coarse.to_dict(),
+                "predictor": r.predictor,
             },
         }
 
@@ -222,7 +230,8 @@ def solve_jump(cfg: ProblemConfig, warm_start: Guess | None = None, progress=Non
     options.update(ipopt or {})
     result = solve(problem.spec, transcription_of(cfg), guess=guess, options=options,
                    progress=progress, cache=cache.solver if cache is not None else None,
-                   parallel=cfg.parallel)
+                   parallel=cfg.parallel,
+                   predictor=WARM_PREDICTOR if cfg.warm_predictor else False)
     traj = robot_trajectory(problem, result.dense(DENSE_PER_INTERVAL))
     return JumpSolution(problem, result, traj, setup, coarse)
 

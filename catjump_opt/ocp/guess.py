@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -31,6 +31,9 @@ from catjump_opt.errors import ConfigError
 from catjump_opt.ocp.build import NLP, PhaseLayout, PhaseValues
 from catjump_opt.ocp.spec import PhaseSpec
 from catjump_opt.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from catjump_opt.ocp.sensitivity import NLPBounds
 
 ValueGuess = Callable[[float], Any] | np.ndarray | tuple | None
 
@@ -66,12 +69,17 @@ class WarmStart:
         Scaled decision vector.
     lam_x, lam_g : ndarray
         Bound and constraint multipliers.
+    bounds : NLPBounds or None
+        The bounds of the NLP that produced them (None unless it was solved successfully);
+        when the new NLP's differ, ``solve`` moves the point along the solution's tangent
+        first (:mod:`catjump_opt.ocp.sensitivity`).
     """
 
     signature: tuple
     x: np.ndarray
     lam_x: np.ndarray
     lam_g: np.ndarray
+    bounds: NLPBounds | None = None
 
 
 @dataclass(frozen=True)
@@ -269,6 +277,9 @@ def from_result(result: Any, n_per_interval: int = 8) -> Guess:
             x=(s, seg.x[idx]), u=(s, seg.u[idx]), z=(s, seg.z[idx]),
             p=np.array([result.params[seg.name][k] for k in result.p_names[seg.name]]),
             T=T)
+    # the bounds (for the predictor of a later solve) only of an optimum: the tangent of a
+    # failed solve's last iterate means nothing
     warm = WarmStart(signature=result.signature, x=result.x_nlp, lam_x=result.lam_x,
-                     lam_g=result.lam_g)
+                     lam_g=result.lam_g,
+                     bounds=getattr(result, "bounds", None) if result.success else None)
     return Guess(phases=phases, links=dict(result.w), warm=warm)

@@ -22,6 +22,7 @@ from catjump_opt.errors import CatjumpError, ConfigError
 from catjump_opt.ocp.assembly import CODEGEN_MODES, default_codegen, structured_derivatives
 from catjump_opt.ocp.build import NLP, PhaseLayout, PhaseValues, build
 from catjump_opt.ocp.guess import Guess, initial_point
+from catjump_opt.ocp.sensitivity import NLPBounds, predict
 from catjump_opt.ocp.spec import ProblemSpec
 from catjump_opt.ocp.transcription import HermiteSimpson, Transcription
 from catjump_opt.trajectory import Segment, Trajectory
@@ -149,6 +150,12 @@ class SolveResult:
     compiled_blocks : tuple of str
         Phases (and ``"<rest>"``, the final-point/boundary/link rows) whose derivatives ran
         as compiled C (``codegen``).
+    bounds : NLPBounds
+        The NLP's bounds (scaled), kept for the predictor of a later warm start.
+    predictor : dict or None
+        When the warm start was moved by :func:`catjump_opt.ocp.sensitivity.predict` first:
+        its :meth:`~catjump_opt.ocp.sensitivity.Prediction.summary` (step, active set, time;
+        the time is included in ``solve_time_s``).
     """
 
     status: str
@@ -174,6 +181,8 @@ class SolveResult:
     p_names: dict[str, tuple[str, ...]] = field(repr=False)
     evaluations: dict[str, tuple[int, float]] = field(default_factory=dict, repr=False)
     compiled_blocks: tuple[str, ...] = ()
+    bounds: NLPBounds | None = field(default=None, repr=False)
+    predictor: dict | None = None
 
     def summary(self) -> dict[str, Any]:
         """Plain scalars, strings and dicts (JSON-ready) describing the outcome."""
@@ -368,7 +377,8 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
           guess: Guess | None = None, options: Mapping[str, Any] | None = None,
           progress: Progress | None = None, parallel: str = "serial",
           derivatives: str = "structured", cache: SolverCache | None = None,
-          codegen: str | None = None) -> SolveResult:
+          codegen: str | None = None, predictor: bool | Mapping[str, float] = True
+          ) -> SolveResult:
     """Transcribe ``problem`` and solve it with Ipopt (MUMPS, exact Hessian by default).
 
     Parameters
@@ -401,6 +411,13 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
         Compiled C per-interval derivatives (structured mode only), see
         :mod:`catjump_opt.ocp.assembly`.  Default ``$CATJUMP_CODEGEN``, else ``"auto"``: use
         the libraries already in the cache, never compile.
+    predictor : bool or mapping
+        When the guess is a warm start on the same mesh (``from_result``) whose NLP had other
+        bounds (a moved roof, wall or limit), first move it along the solution's tangent
+        (:func:`catjump_opt.ocp.sensitivity.predict`; structured derivatives only).  Default
+        on; a mapping passes keyword options to ``predict`` (``primal_reg``, ``dual_reg``,
+        ``active_tol``, ``max_step``); ``False`` turns it off.  ``SolveResult.predictor``
+        records what it did.
 
     Returns
     -------
@@ -473,6 +490,18 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
         solver_key = None  # a fresh callback: a fresh solver
     args: dict[str, Any] = {"x0": x0, "lbx": nlp.lbx, "ubx": nlp.ubx, "lbg": nlp.lbg,
                             "ubg": nlp.ubg}
+    bounds = NLPBounds(np.asarray(nlp.lbx, float), np.asarray(nlp.ubx, float),
+                    np.asarray(nlp.lbg, float), np.asarray(nlp.ubg, float))
+    warm = guess.warm if isinstance(guess, Guess) else None
+    prediction = None
+    before = getattr(warm, "bounds", None)  # None too for warm starts pickled before it
+    if (predictor and lam_x0 is not None and g_expr is not nlp.g and before is not None
+            and not before.same_as(bounds)):
+        der = entry.derivatives[cg_mode]
+        kw = dict(predictor) if isinstance(predictor, Mapping) else {}
+        prediction = predict(der.jac_g, der.hess_lag, der.g, x0, lam_x0, lam_g0, bounds, **kw)
+        args["x0"] = prediction.x
+        lam_x0, lam_g0 = prediction.lam_x, prediction.lam_g
     if lam_x0 is not None:
         args["lam_x0"] = lam_x0
         args["lam_g0"] = lam_g0
@@ -489,7 +518,8 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
                                          f"{str(exc).splitlines()[-1][:300]}") from exc
         if cache is not None and solver_key is not None:
             entry.solvers[solver_key] = solver
-    setup_time = time.perf_counter() - t_start
+    # the prediction is part of the solve, not of the set-up
+    setup_time = time.perf_counter() - t_start - (prediction.time_s if prediction else 0.0)
     try:
         sol = solver(**args)
         stats = solver.stats()
@@ -502,7 +532,7 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
         status = f"Exception: {exc}".splitlines()[0][:300]
         x_opt, lam_x, lam_g = x0, np.zeros(nlp.n_var), np.zeros(nlp.n_con)
         success = False
-    solve_time = time.perf_counter() - t_start - setup_time
+    solve_time = time.perf_counter() - t_start - setup_time  # includes the prediction
     eval_time = sum(float(v) for k, v in stats.items() if k.startswith("t_wall_nlp_"))
     cb_time = float(stats.get("t_wall_callback_fun", 0.0))
     evals = {k[len("t_wall_"):]: (int(stats.get("n_call_" + k[len("t_wall_"):], 0)),
@@ -511,7 +541,8 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     res = _package(nlp, x_opt, lam_x, lam_g, status, success,
                    int(stats.get("iter_count", 0)), solve_time, eval_time, cb_time,
                    build_time + setup_time)
-    return dataclasses.replace(res, evaluations=evals, compiled_blocks=compiled)
+    return dataclasses.replace(res, evaluations=evals, compiled_blocks=compiled, bounds=bounds,
+                               predictor=prediction.summary() if prediction else None)
 
 
 def _package(nlp: NLP, x_opt: np.ndarray, lam_x: np.ndarray, lam_g: np.ndarray, status: str,

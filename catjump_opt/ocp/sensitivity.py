@@ -1,0 +1,194 @@
+"""First-order (tangential) predictor of a warm start after the NLP's bounds changed.
+
+Moving the roof changes only bounds of the NLP: the environment values are variables fixed by
+their bounds, and a crouch or a limit moves other bounds.  Handing Ipopt the previous optimum
+as it is makes its first iterations crawl: the point sits on bounds and rows that the change
+made wrong.  The predictor instead moves the primal-dual point along the solution's tangent,
+as in parametric sensitivity analysis (sIPOPT; Fiacco's theorem): with ``A`` the rows and
+bounds active at the optimum ``(x*, lam*)`` (equalities, fixed variables, and inequalities
+whose multiplier exceeds ``active_tol``) and ``H`` the Hessian of the Lagrangian there, it
+solves
+
+    [ H + d_p I   A^T    ] [dx  ]   [ 0            ]
+    [ A          -d_d I  ] [dlam] = [ b_new - A x* ]
+
+where ``b_new`` are the active rows' and bounds' new values (their residual at ``x*`` is
+included, so the step also closes what the old point violated).  ``d_p`` (primal) keeps the
+system well posed where the reduced Hessian is singular; ``d_d`` (dual) where active rows
+are dependent.  A step longer than ``max_step`` (max-norm, scaled variables) is shortened to
+it: a change that far from linear (e.g. a new crouch) is left to Ipopt.  Multipliers of
+inequalities that would change sign are set to zero; ``x`` is clipped into the new bounds.
+
+For a QP with a fixed active set (e.g. a linear-quadratic OCP) the predicted point is the new
+optimum exactly (tested); on the wall-and-roof jump, raising the roof 2 cm then takes 9
+instead of 16 warm iterations and 5 cm 14 instead of 103 (docs/performance.md, twelfth
+round).  The linear system is solved with SuperLU (scipy, COLAMD ordering): ~0.1 s for the
+jump's 3,150 variables and ~2,600 active rows.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+#: A row or bound counts as active when its multiplier's magnitude exceeds this.
+ACTIVE_TOL = 1e-6
+#: Primal regularisation ``d_p`` (scaled variables).
+PRIMAL_REG = 1e-8
+#: Dual regularisation ``d_d``.
+DUAL_REG = 1e-6
+#: Longest step (max-norm of ``dx``, scaled variables) taken as predicted.
+MAX_STEP = 1.0
+
+
+@dataclass(frozen=True)
+class NLPBounds:
+    """The bounds of an NLP: ``lbx, ubx`` (n_var,) and ``lbg, ubg`` (n_con,), scaled."""
+
+    lbx: np.ndarray
+    ubx: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+
+    def same_as(self, other: NLPBounds) -> bool:
+        return all(np.array_equal(a, b) for a, b in zip(
+            (self.lbx, self.ubx, self.lbg, self.ubg),
+            (other.lbx, other.ubx, other.lbg, other.ubg), strict=True))
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """The predicted warm start and what it took.
+
+    Attributes
+    ----------
+    x, lam_x, lam_g : ndarray
+        Predicted decision vector (scaled) and multipliers.
+    step : float
+        Max-norm of the step as solved (before shortening), scaled variables.
+    shortened : bool
+        True when the step was longer than ``max_step`` and shortened to it.
+    active_rows, active_bounds : int
+        Sizes of the active set.
+    time_s : float
+        Wall time of the prediction (derivatives, factorization, solve) [s].
+    used : bool
+        False when the KKT system could not be solved (singular, or a non-finite step, e.g.
+        from a point that is no optimum): ``x`` and the multipliers are then the old ones.
+    """
+
+    x: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    step: float
+    shortened: bool
+    active_rows: int
+    active_bounds: int
+    time_s: float
+    used: bool = True
+
+    def summary(self) -> dict:
+        return {"used": self.used, "step": self.step, "shortened": self.shortened,
+                "active_rows": self.active_rows, "active_bounds": self.active_bounds,
+                "time_s": self.time_s}
+
+
+def _solve_symmetric(U: ca.DM, rhs: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
+    """``K^-1 rhs`` for the symmetric sparse ``K`` whose upper triangle is ``U``.
+
+    First MUMPS (CasADi's ``Linsol``, the library Ipopt uses) with one step of iterative
+    refinement: ~40 ms for the wall jump's 5,736 rows.  Its symmetric mode does not pivot for
+    indefiniteness, so when the residual ``|K x - rhs|`` exceeds ``rtol |rhs|`` (e.g. an
+    unregularised KKT matrix with a zero block) the system is solved again with SuperLU
+    (scipy, partial pivoting; ~140 ms for the jump).
+    """
+    K = U + ca.triu(U, False).T
+    lin = ca.Linsol("predictor", "mumps", U.sparsity(), {"symmetric": True})
+    lin.sfact(U)
+    lin.nfact(U)
+    b = ca.DM(rhs)
+    x = lin.solve(U, b)
+    x = x + lin.solve(U, b - ca.mtimes(K, x))
+    out = np.asarray(x, dtype=float).ravel()
+    scale = max(float(np.abs(rhs).max(initial=0.0)), np.finfo(float).tiny)
+    res = np.abs(np.asarray(ca.mtimes(K, x) - b, dtype=float)).max(initial=0.0)
+    if np.all(np.isfinite(out)) and res <= rtol * scale:
+        return out
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as sla
+
+    r, c = K.sparsity().get_triplet()
+    Ks = sp.csc_matrix((np.asarray(K.nonzeros(), dtype=float), (r, c)), shape=K.shape)
+    return sla.splu(Ks, permc_spec="COLAMD").solve(rhs)
+
+
+def _active(lam: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of the active entries and the bound each sits on (CasADi's sign convention:
+    a negative multiplier holds the lower bound, a positive one the upper)."""
+    eq = lo == hi
+    act = eq | (np.abs(lam) > tol)
+    idx = np.flatnonzero(act)
+    side = np.where(eq[idx] | (lam[idx] < 0), lo[idx], hi[idx])
+    return idx, side
+
+
+def predict(jac_g: ca.Function, hess_lag: ca.Function, g: ca.Function, x: np.ndarray,
+            lam_x: np.ndarray, lam_g: np.ndarray, new: NLPBounds, *,
+            active_tol: float = ACTIVE_TOL, primal_reg: float = PRIMAL_REG,
+            dual_reg: float = DUAL_REG, max_step: float = MAX_STEP) -> Prediction:
+    """The tangential predictor of the optimum ``(x, lam_x, lam_g)`` for the bounds ``new``.
+
+    Parameters
+    ----------
+    jac_g, hess_lag, g : casadi.Function
+        ``(x, p) -> (g, J)``, ``(x, p, lam_f, lam_g) -> triu(H)``, ``x -> g`` of the NLP (e.g.
+        :class:`catjump_opt.ocp.assembly.Derivatives`); ``p`` is empty.
+    x, lam_x, lam_g : ndarray
+        The previous optimum (scaled decision vector) and its multipliers (CasADi's signs).
+    new : NLPBounds
+        The NLP's new bounds (the active set is taken from the multipliers, so the previous
+        bounds are not needed: the previous optimum satisfied them).
+    """
+    t0 = time.perf_counter()
+    x = np.asarray(x, dtype=float)
+    lam_x = np.asarray(lam_x, dtype=float)
+    lam_g = np.asarray(lam_g, dtype=float)
+    n = x.size
+    none = ca.DM(0, 1)
+    J = ca.DM(jac_g(x, none)[1])
+    Hu = ca.DM(hess_lag(x, none, 1.0, lam_g))  # upper triangle
+    gx = np.asarray(g(x), dtype=float).ravel()
+    ig, g_to = _active(lam_g, new.lbg, new.ubg, active_tol)
+    ib, x_to = _active(lam_x, new.lbx, new.ubx, active_tol)
+    E = ca.DM(ca.Sparsity.triplet(ib.size, n, list(range(ib.size)), ib.tolist()), 1.0)
+    A = ca.vertcat(J[ig.tolist(), :], E)
+    m = A.shape[0]
+    U = ca.blockcat([[Hu + primal_reg * ca.DM.eye(n), A.T],
+                     [ca.DM(m, n), -dual_reg * ca.DM.eye(m)]])
+    rhs = np.concatenate([np.zeros(n), g_to - gx[ig], x_to - x[ib]])
+    try:
+        sol = _solve_symmetric(U, rhs)
+    except RuntimeError:  # SuperLU: "Factor is exactly singular"
+        sol = np.full(n + m, np.nan)
+    if not np.all(np.isfinite(sol)):
+        return Prediction(x=x, lam_x=lam_x, lam_g=lam_g, step=float("nan"), shortened=False,
+                          active_rows=int(ig.size), active_bounds=int(ib.size),
+                          time_s=time.perf_counter() - t0, used=False)
+    dx, dlam = sol[:n], sol[n:]
+    step = float(np.abs(dx).max(initial=0.0))
+    scale = min(1.0, max_step / step) if step > 0 else 1.0
+    x_new = np.clip(x + scale * dx, new.lbx, new.ubx)
+    lg = lam_g.copy()
+    lg[ig] += scale * dlam[: ig.size]
+    lx = lam_x.copy()
+    lx[ib] += scale * dlam[ig.size:]
+    for lam, old, lo, hi in ((lg, lam_g, new.lbg, new.ubg), (lx, lam_x, new.lbx, new.ubx)):
+        flipped = (lo != hi) & (np.sign(lam) != np.sign(old))
+        lam[flipped] = 0.0
+    return Prediction(x=x_new, lam_x=lx, lam_g=lg, step=step, shortened=scale < 1.0,
+                      active_rows=int(ig.size), active_bounds=int(ib.size),
+                      time_s=time.perf_counter() - t0)

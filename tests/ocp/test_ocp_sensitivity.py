@@ -1,0 +1,128 @@
+"""The tangential predictor of a warm start after a bound change (``ocp.sensitivity``).
+
+References independent of the predictor: for a linear-quadratic OCP with a fixed active set
+the predicted point is the new optimum (a cold solve of the changed problem); for a
+nonlinear one (brachistochrone) the predicted step is the derivative of the optimum with
+respect to the bound, compared with a finite difference of two tight solves.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from ocp_problems import brachistochrone, double_integrator
+
+from catjump_opt.ocp import HermiteSimpson, ProblemSpec, from_result, solve
+from catjump_opt.ocp.assembly import structured_derivatives
+from catjump_opt.ocp.build import build
+from catjump_opt.ocp.sensitivity import NLPBounds, predict
+
+
+def _transfer(d: float, n: int = 20) -> ProblemSpec:
+    """min 1/2 int u^2, x'' = u, from rest at 0 to rest at d in 1 s (a QP once T is fixed)."""
+    return ProblemSpec((double_integrator("go", n, (1.0, 1.0), x0=([0, 0], [0, 0]),
+                                          xf=([d, 0], [d, 0])),))
+
+
+def _predict(problem: ProblemSpec, previous, **kw):
+    nlp = build(problem, HermiteSimpson())
+    der = structured_derivatives(nlp, codegen="off")
+    new = NLPBounds(nlp.lbx, nlp.ubx, nlp.lbg, nlp.ubg)
+    return nlp, predict(der.jac_g, der.hess_lag, der.g, previous.x_nlp, previous.lam_x,
+                        previous.lam_g, new, **kw)
+
+
+def test_linear_quadratic_prediction_is_the_new_optimum():
+    opts = {"tol": 1e-12}
+    old = solve(_transfer(1.0), HermiteSimpson(), options=opts)
+    new = solve(_transfer(1.2), HermiteSimpson(), options=opts)
+    assert old.success and new.success
+    # the closed form: J = 6 d^2 (cubic x(t)); the transcription is exact for cubics
+    assert new.objective == pytest.approx(6 * 1.2**2, rel=1e-9)
+    _, exact = _predict(_transfer(1.2), old, primal_reg=0.0, dual_reg=0.0, max_step=np.inf)
+    assert not exact.shortened
+    np.testing.assert_allclose(exact.x, new.x_nlp, atol=1e-8)
+    np.testing.assert_allclose(exact.lam_g, new.lam_g, atol=1e-6)
+    # the default regularisation perturbs it only slightly
+    _, damped = _predict(_transfer(1.2), old, max_step=np.inf)
+    assert np.abs(damped.x - new.x_nlp).max() < 1e-2 * np.abs(new.x_nlp - old.x_nlp).max()
+
+
+def test_nonlinear_prediction_is_the_derivative_of_the_optimum():
+    """Brachistochrone: the end point's x bound moves by h; dx/h against a finite difference."""
+    opts = {"tol": 1e-12}
+    base = brachistochrone(20)
+    old = solve(base, HermiteSimpson(), options=opts)
+    assert old.success
+    h = 1e-3
+    ph = base.phases[0]
+    lo, hi = (np.array(b, dtype=float) for b in ph.xf_bounds)
+    moved = ProblemSpec((ph.__class__(**{**ph.__dict__, "xf_bounds": (lo + [h, 0, 0],
+                                                                      hi + [h, 0, 0])}),))
+    assert np.isfinite(lo[0]) and lo[0] == hi[0]  # the end x is fixed: a bound change
+    fd = solve(moved, HermiteSimpson(), options=opts)
+    assert fd.success
+    _, p = _predict(moved, old, primal_reg=0.0, dual_reg=0.0, max_step=np.inf)
+    want = fd.x_nlp - old.x_nlp
+    got = p.x - old.x_nlp
+    assert np.abs(want).max() > 10 * h * 1e-3  # the optimum does move
+    assert np.abs(got - want).max() < 0.02 * np.abs(want).max()
+
+
+def test_long_steps_are_shortened():
+    old = solve(_transfer(1.0), HermiteSimpson())
+    nlp, p = _predict(_transfer(3.0), old, max_step=1e-3)
+    assert p.shortened and p.step > 1e-3
+    fixed = nlp.lbx == nlp.ubx
+    # free variables move by at most max_step; fixed ones sit on their new bounds
+    assert np.abs(p.x - old.x_nlp)[~fixed].max() <= 1e-3 + 1e-12
+    np.testing.assert_array_equal(p.x[fixed], nlp.lbx[fixed])
+
+
+def test_warm_solve_runs_the_predictor_only_when_bounds_changed():
+    opts = {"tol": 1e-10}
+    old = solve(_transfer(1.0), HermiteSimpson(), options=opts)
+    same = solve(_transfer(1.0), HermiteSimpson(), guess=from_result(old), options=opts)
+    assert same.predictor is None
+    moved = solve(_transfer(1.2), HermiteSimpson(), guess=from_result(old), options=opts)
+    assert moved.success and moved.predictor is not None
+    assert moved.predictor["active_rows"] > 0
+    assert moved.objective == pytest.approx(6 * 1.2**2, rel=1e-8)
+    plain = solve(_transfer(1.2), HermiteSimpson(), guess=from_result(old), options=opts,
+                  predictor=False)
+    assert plain.predictor is None
+
+
+def test_predictor_saves_iterations_on_a_nonlinear_problem():
+    """Brachistochrone, end point moved 0.1 m: from the predicted point Ipopt needs fewer
+    iterations than from the old optimum, to the same optimum (7 against 13 when written;
+    for moves of 0.3 m and more both take 12-14)."""
+    base = brachistochrone(30)
+    old = solve(base, HermiteSimpson())
+    ph = base.phases[0]
+    lo, hi = (np.array(b, dtype=float) for b in ph.xf_bounds)
+    moved = ProblemSpec((ph.__class__(**{**ph.__dict__, "xf_bounds": (lo + [0.1, 0, 0],
+                                                                      hi + [0.1, 0, 0])}),))
+    cold = solve(moved, HermiteSimpson())
+    pred = solve(moved, HermiteSimpson(), guess=from_result(old))
+    plain = solve(moved, HermiteSimpson(), guess=from_result(old), predictor=False)
+    assert cold.success and pred.success and plain.success
+    assert pred.objective == pytest.approx(cold.objective, abs=1e-8)
+    assert plain.objective == pytest.approx(cold.objective, abs=1e-8)
+    assert pred.predictor is not None and not pred.predictor["shortened"]
+    assert pred.iterations < plain.iterations, (pred.iterations, plain.iterations)
+
+
+def test_no_prediction_from_a_failed_solve_or_a_broken_system():
+    failed = solve(_transfer(1.0), HermiteSimpson(), options={"max_iter": 0})
+    assert not failed.success
+    assert from_result(failed).warm.bounds is None  # no tangent at a point that is no optimum
+    moved = solve(_transfer(1.2), HermiteSimpson(), guess=from_result(failed))
+    assert moved.success and moved.predictor is None
+    old = solve(_transfer(1.0), HermiteSimpson())
+    broken = dataclasses.replace(old, lam_g=np.full_like(old.lam_g, np.nan))
+    _, p = _predict(_transfer(1.2), broken)
+    assert not p.used and np.isnan(p.step)
+    np.testing.assert_array_equal(p.x, old.x_nlp)  # the old point, untouched
