@@ -96,11 +96,12 @@ class Prediction:
                 "time_s": self.time_s}
 
 
-def _solve_symmetric(U: ca.DM, rhs: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
+def _solve_symmetric(U: ca.DM, rhs: np.ndarray, rtol: float = 1e-6) -> np.ndarray:
     """``K^-1 rhs`` for the symmetric sparse ``K`` whose upper triangle is ``U``.
 
-    First MUMPS (CasADi's ``Linsol``, the library Ipopt uses) with one step of iterative
-    refinement: ~40 ms for the wall jump's 5,736 rows.  Its symmetric mode does not pivot for
+    First MUMPS (CasADi's ``Linsol``, the library Ipopt uses), with one step of iterative
+    refinement when the residual is above ``rtol |rhs|``: 30-40 ms for the wall jump's 5,736
+    rows.  Its symmetric mode does not pivot for
     indefiniteness, so when the residual ``|K x - rhs|`` exceeds ``rtol |rhs|`` (e.g. an
     unregularised KKT matrix with a zero block) the system is solved again with SuperLU
     (scipy, partial pivoting; ~140 ms for the jump).
@@ -110,13 +111,15 @@ def _solve_symmetric(U: ca.DM, rhs: np.ndarray, rtol: float = 1e-9) -> np.ndarra
     lin.sfact(U)
     lin.nfact(U)
     b = ca.DM(rhs)
-    x = lin.solve(U, b)
-    x = x + lin.solve(U, b - ca.mtimes(K, x))
-    out = np.asarray(x, dtype=float).ravel()
     scale = max(float(np.abs(rhs).max(initial=0.0)), np.finfo(float).tiny)
-    res = np.abs(np.asarray(ca.mtimes(K, x) - b, dtype=float)).max(initial=0.0)
-    if np.all(np.isfinite(out)) and res <= rtol * scale:
-        return out
+    x = lin.solve(U, b)
+    for refine in (True, False):
+        r = b - ca.mtimes(K, x)
+        out = np.asarray(x, dtype=float).ravel()
+        if np.all(np.isfinite(out)) and np.abs(np.asarray(r)).max(initial=0.0) <= rtol * scale:
+            return out
+        if refine:
+            x = x + lin.solve(U, r)
     import scipy.sparse as sp
     import scipy.sparse.linalg as sla
 
