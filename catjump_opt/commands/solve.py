@@ -65,6 +65,13 @@ def run(args) -> int:
         print(f"coarse start: {c.intervals} intervals (/{c.divisor}), {c.iterations} "
               f"iterations, {c.status}, {c.time_s:.2f} s"
               + ("" if c.used else " — NOT used (failed), the fine mesh started cold"))
+    if r.predictor is not None:
+        pr = r.predictor
+        print("warm start: " + (
+            f"moved along the previous solution's tangent (step {pr['step']:.3g}"
+            + (", shortened to 1" if pr["shortened"] else "")
+            + f", {pr['active_rows']} active rows, {pr['time_s']:.2f} s)" if pr["used"]
+            else "the tangent could not be computed; started from the previous solution"))
     print(f"status: {r.status}  success: {r.success}")
     print(f"iterations: {r.iterations}  objective: {r.objective:.6g}  "
           f"solve: {r.solve_time_s:.2f} s (build {r.build_time_s:.2f} s, "

@@ -167,6 +167,8 @@ def test_warm_start_after_raising_the_roof(run, tmp_path):
     warm = read_json(out2 / "solution.json")["solver"]
     assert warm["success"]
     assert warm["iterations"] < cold / 2
+    # the moved roof changed bounds only: the warm start was moved along the tangent first
+    assert warm["predictor"]["used"] and warm["predictor"]["active_rows"] > 0
     tab = read_trajectory_csv(out2 / "trajectory.csv")
     land = [i for i, p in enumerate(tab.phase) if p == "land"]
     assert np.allclose(tab["y_F"][land], 0.52, atol=1e-9)
