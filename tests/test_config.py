@@ -155,6 +155,21 @@ def test_coarse_start_parses_and_rejects_bad_values(base):
         _expect(base, "solver.coarse_start")
 
 
+def test_warm_predictor_and_implied_floor_rows_parse_and_reject_bad_values(base):
+    cfg = parse_config(base)
+    assert cfg.warm_predictor is True and cfg.drop_implied_floor_rows is True  # the config's
+    base["problem"].pop("drop_implied_floor_rows")
+    assert parse_config(base).drop_implied_floor_rows is False  # the default
+    base["solver"] = {"warm_predictor": False}
+    assert parse_config(base).warm_predictor is False
+    for bad in (0, "no", 1.0):
+        base["solver"] = {"warm_predictor": bad}
+        _expect(base, "solver.warm_predictor")
+    base.pop("solver")
+    base.setdefault("problem", {})["drop_implied_floor_rows"] = 1
+    _expect(base, "problem.drop_implied_floor_rows")
+
+
 def test_with_intervals_scales_counts_and_keeps_the_grading():
     from catjump_opt.config import with_intervals
 

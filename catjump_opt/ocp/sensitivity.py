@@ -19,11 +19,13 @@ are dependent.  A step longer than ``max_step`` (max-norm, scaled variables) is 
 it: a change that far from linear (e.g. a new crouch) is left to Ipopt.  Multipliers of
 inequalities that would change sign are set to zero; ``x`` is clipped into the new bounds.
 
-For a QP with a fixed active set (e.g. a linear-quadratic OCP) the predicted point is the new
-optimum exactly (tested); on the wall-and-roof jump, raising the roof 2 cm then takes 9
-instead of 16 warm iterations and 5 cm 14 instead of 103 (docs/performance.md, twelfth
-round).  The linear system is solved with SuperLU (scipy, COLAMD ordering): ~0.1 s for the
-jump's 3,150 variables and ~2,600 active rows.
+For a QP with a fixed active set (e.g. a linear-quadratic OCP) and no regularisation the
+predicted point is the new optimum exactly (tested).  The engine's default ``d_p`` is tiny;
+the jump uses 1e-2 (``catjump_opt.jump.solve.WARM_PREDICTOR``), with which raising the roof
+2 cm takes 9 instead of 16 warm iterations and 5 cm 14 instead of 103 (docs/performance.md,
+twelfth round).  The linear system is solved with MUMPS through CasADi (SuperLU when that is
+not accurate, see :func:`_solve_symmetric`): 0.08-0.17 s per prediction for the jump's 3,150
+variables and ~2,600 active rows, derivatives included.
 """
 
 from __future__ import annotations

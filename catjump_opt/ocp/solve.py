@@ -415,9 +415,9 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
         When the guess is a warm start on the same mesh (``from_result``) whose NLP had other
         bounds (a moved roof, wall or limit), first move it along the solution's tangent
         (:func:`catjump_opt.ocp.sensitivity.predict`; structured derivatives only).  Default
-        on; a mapping passes keyword options to ``predict`` (``primal_reg``, ``dual_reg``,
-        ``active_tol``, ``max_step``); ``False`` turns it off.  ``SolveResult.predictor``
-        records what it did.
+        on; a mapping (possibly empty) passes keyword options to ``predict``
+        (``primal_reg``, ``dual_reg``, ``active_tol``, ``max_step``); ``False`` turns it off.
+        ``SolveResult.predictor`` records what it did.
 
     Returns
     -------
@@ -491,11 +491,12 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     args: dict[str, Any] = {"x0": x0, "lbx": nlp.lbx, "ubx": nlp.ubx, "lbg": nlp.lbg,
                             "ubg": nlp.ubg}
     bounds = NLPBounds(np.asarray(nlp.lbx, float), np.asarray(nlp.ubx, float),
-                    np.asarray(nlp.lbg, float), np.asarray(nlp.ubg, float))
+                       np.asarray(nlp.lbg, float), np.asarray(nlp.ubg, float))
     warm = guess.warm if isinstance(guess, Guess) else None
     prediction = None
     before = getattr(warm, "bounds", None)  # None too for warm starts pickled before it
-    if (predictor and lam_x0 is not None and g_expr is not nlp.g and before is not None
+    wanted = predictor is True or isinstance(predictor, Mapping)
+    if (wanted and lam_x0 is not None and g_expr is not nlp.g and before is not None
             and not before.same_as(bounds)):
         der = entry.derivatives[cg_mode]
         kw = dict(predictor) if isinstance(predictor, Mapping) else {}
