@@ -102,11 +102,11 @@ def _solve_symmetric(U: ca.DM, rhs: np.ndarray, rtol: float = 1e-6) -> np.ndarra
     """``K^-1 rhs`` for the symmetric sparse ``K`` whose upper triangle is ``U``.
 
     First MUMPS (CasADi's ``Linsol``, the library Ipopt uses), with one step of iterative
-    refinement when the residual is above ``rtol |rhs|``: 30-40 ms for the wall jump's 5,736
-    rows.  Its symmetric mode does not pivot for
-    indefiniteness, so when the residual ``|K x - rhs|`` exceeds ``rtol |rhs|`` (e.g. an
-    unregularised KKT matrix with a zero block) the system is solved again with SuperLU
-    (scipy, partial pivoting; ~140 ms for the jump).
+    refinement when the residual ``|K x - rhs|`` is above ``rtol |rhs|``: 30-40 ms for the
+    wall jump's 5,736 rows.  Its symmetric mode does not pivot for indefiniteness, so when
+    the refined residual is still too large (e.g. an unregularised KKT matrix with a zero
+    block) the system is solved again with SuperLU (scipy, partial pivoting; ~140 ms for the
+    jump).
     """
     K = U + ca.triu(U, False).T
     lin = ca.Linsol("predictor", "mumps", U.sparsity(), {"symmetric": True})
