@@ -267,6 +267,14 @@ def _number(v: Any, path: str, *, positive: bool = False, nonneg: bool = False) 
     return float(v)
 
 
+def _flag(table: Mapping[str, Any], key: str, default: bool, path: str) -> bool:
+    """``table[key]`` (default ``default``), which must be true or false (``path.key``)."""
+    v = table.get(key, default)
+    if not isinstance(v, bool):
+        raise ConfigError(f"{path}.{key}", f"expected true or false, got {v!r}")
+    return v
+
+
 def _table(cfg: Mapping[str, Any], key: str, path: str) -> dict:
     v = cfg.get(key, {})
     if not isinstance(v, dict):
@@ -393,19 +401,11 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
                  "flight_block_margin", "landing_block_margin", "impact_start_forces",
                  "impact_start_cone", "cone_fraction"},
           "problem")
-    regular = prob.get("regular_switches", False)
-    if not isinstance(regular, bool):
-        raise ConfigError("problem.regular_switches", f"expected true or false, got {regular!r}")
-    drop_implied = prob.get("drop_implied_floor_rows", False)
-    if not isinstance(drop_implied, bool):
-        raise ConfigError("problem.drop_implied_floor_rows",
-                          f"expected true or false, got {drop_implied!r}")
+    regular = _flag(prob, "regular_switches", False, "problem")
+    drop_implied = _flag(prob, "drop_implied_floor_rows", False, "problem")
     torque_rate_weight = _number(prob.get("torque_rate_weight", 0.0),
                                  "problem.torque_rate_weight", nonneg=True)
-    start_forces = prob.get("impact_start_forces", False)
-    if not isinstance(start_forces, bool):
-        raise ConfigError("problem.impact_start_forces",
-                          f"expected true or false, got {start_forces!r}")
+    start_forces = _flag(prob, "impact_start_forces", False, "problem")
     start_cone = _mu_fraction(prob, "impact_start_cone")
     cone_fraction = _mu_fraction(prob, "cone_fraction")
     if start_forces and torque_rate_weight == 0:
@@ -501,9 +501,7 @@ def parse_config(cfg: Mapping[str, Any], name: str = "problem") -> ProblemConfig
     if isinstance(coarse, bool) or not isinstance(coarse, int) or coarse < 1:
         raise ConfigError("solver.coarse_start",
                           f"expected an integer >= 1 (1 = off), got {coarse!r}")
-    predictor = solver.get("warm_predictor", True)
-    if not isinstance(predictor, bool):
-        raise ConfigError("solver.warm_predictor", f"expected true or false, got {predictor!r}")
+    predictor = _flag(solver, "warm_predictor", True, "solver")
 
     raw_phases = cfg.get("phases")
     if not isinstance(raw_phases, list) or not raw_phases:

@@ -25,7 +25,7 @@ import numpy as np
 from catjump_opt.config import PhaseConfig, ProblemConfig
 from catjump_opt.model.contact import ContactMode, surface_normal, surface_tangent
 from catjump_opt.model.coordinates import CoordinateView, pinned_contact_force
-from catjump_opt.model.robot import POINT_NAMES, TAU_NAMES
+from catjump_opt.model.robot import MIDPOINT_ENDS, POINT_NAMES, TAU_NAMES
 from catjump_opt.ocp.spec import PathConstraint, PhaseSpec
 
 #: Typical magnitudes used to scale the NLP variables.
@@ -249,22 +249,13 @@ def implied_floor_points(names: Sequence[str]) -> tuple[str, ...]:
 
     A link is straight, so its midpoint's height is the mean of its ends' heights
     (:func:`catjump_opt.model.chain.chain_kinematics`): ``y_mid >= floor_y`` follows from
-    ``y >= floor_y`` at both ends.  ``<c>_mid<i>`` joins points ``i - 1`` and ``i`` of the
-    chain's toe, joint 1, joint 2, joint 3 and the junction.  A midpoint is listed only when
-    both of its ends are in ``names`` (the points that have a floor row at every point of
-    the phase).
+    ``y >= floor_y`` at both ends (:data:`~catjump_opt.model.robot.MIDPOINT_ENDS`).  A
+    midpoint is listed only when both of its ends are in ``names`` (the points that have a
+    floor row at every point of the phase).
     """
     have = set(names)
-    out = []
-    for name in names:
-        chain, sep, i = name.partition("_mid")
-        if not sep:
-            continue
-        ends = (f"{chain}_toe", f"{chain}_joint1", f"{chain}_joint2", f"{chain}_joint3",
-                "junction")[int(i) - 1 : int(i) + 1]
-        if all(e in have for e in ends):
-            out.append(name)
-    return tuple(out)
+    return tuple(nm for nm in names if nm in MIDPOINT_ENDS
+                 and all(e in have for e in MIDPOINT_ENDS[nm]))
 
 
 def _block_margin(pm: PhaseModel, cfg: ProblemConfig, last: bool, landing: str | None,

@@ -69,6 +69,15 @@ POINT_NAMES = tuple(
     + [f"{c}_mid{i}" for c in ("F", "R") for i in (1, 2, 3, 4)]
 )
 
+#: The two points each link midpoint of :data:`POINT_NAMES` lies halfway between:
+#: ``<c>_mid<i>`` joins points ``i - 1`` and ``i`` of the chain's toe, joints 1-3 and its end
+#: (the fore chain's end is the junction under the body constraint, as in every view).
+MIDPOINT_ENDS = {
+    f"{c}_mid{i}": tuple(([f"{c}_toe"] + [f"{c}_joint{j}" for j in (1, 2, 3)]
+                          + ["junction"])[i - 1 : i + 1])
+    for c in ("F", "R") for i in (1, 2, 3, 4)
+}
+
 
 def robot_points(q, params: RobotParams):
     """All named points (:data:`POINT_NAMES`) as a (2, n) expression [m].

@@ -141,7 +141,7 @@ def _active(lam: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float
     return idx, side
 
 
-def predict(jac_g: ca.Function, hess_lag: ca.Function, g: ca.Function, x: np.ndarray,
+def predict(jac_g: ca.Function, hess_lag: ca.Function, x: np.ndarray,
             lam_x: np.ndarray, lam_g: np.ndarray, new: NLPBounds, *,
             active_tol: float = ACTIVE_TOL, primal_reg: float = PRIMAL_REG,
             dual_reg: float = DUAL_REG, max_step: float = MAX_STEP) -> Prediction:
@@ -149,8 +149,8 @@ def predict(jac_g: ca.Function, hess_lag: ca.Function, g: ca.Function, x: np.nda
 
     Parameters
     ----------
-    jac_g, hess_lag, g : casadi.Function
-        ``(x, p) -> (g, J)``, ``(x, p, lam_f, lam_g) -> triu(H)``, ``x -> g`` of the NLP (e.g.
+    jac_g, hess_lag : casadi.Function
+        ``(x, p) -> (g, J)`` and ``(x, p, lam_f, lam_g) -> triu(H)`` of the NLP (e.g.
         :class:`catjump_opt.ocp.assembly.Derivatives`); ``p`` is empty.
     x, lam_x, lam_g : ndarray
         The previous optimum (scaled decision vector) and its multipliers (CasADi's signs).
@@ -164,9 +164,10 @@ def predict(jac_g: ca.Function, hess_lag: ca.Function, g: ca.Function, x: np.nda
     lam_g = np.asarray(lam_g, dtype=float)
     n = x.size
     none = ca.DM(0, 1)
-    J = ca.DM(jac_g(x, none)[1])
+    g_val, J = jac_g(x, none)
+    gx = np.asarray(g_val, dtype=float).ravel()
+    J = ca.DM(J)
     Hu = ca.DM(hess_lag(x, none, 1.0, lam_g))  # upper triangle
-    gx = np.asarray(g(x), dtype=float).ravel()
     ig, g_to = _active(lam_g, new.lbg, new.ubg, active_tol)
     ib, x_to = _active(lam_x, new.lbx, new.ubx, active_tol)
     E = ca.DM(ca.Sparsity.triplet(ib.size, n, list(range(ib.size)), ib.tolist()), 1.0)

@@ -467,6 +467,7 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
                   repr(sorted(casadi_user.items())))
     compiled: tuple[str, ...] = ()
     g_expr = nlp.g
+    der = None  # the structured Derivatives in use, if any
     if derivatives == "structured" and "grad_f" not in opts and "jac_g" not in opts \
             and "hess_lag" not in opts:
         if cg_mode not in entry.derivatives:
@@ -496,11 +497,10 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     prediction = None
     before = getattr(warm, "bounds", None)  # None too for warm starts pickled before it
     wanted = predictor is True or isinstance(predictor, Mapping)
-    if (wanted and lam_x0 is not None and g_expr is not nlp.g and before is not None
+    if (wanted and lam_x0 is not None and der and before is not None
             and not before.same_as(bounds)):
-        der = entry.derivatives[cg_mode]
         kw = dict(predictor) if isinstance(predictor, Mapping) else {}
-        prediction = predict(der.jac_g, der.hess_lag, der.g, x0, lam_x0, lam_g0, bounds, **kw)
+        prediction = predict(der.jac_g, der.hess_lag, x0, lam_x0, lam_g0, bounds, **kw)
         args["x0"] = prediction.x
         lam_x0, lam_g0 = prediction.lam_x, prediction.lam_g
     if lam_x0 is not None:

@@ -30,7 +30,7 @@ def _predict(problem: ProblemSpec, previous, **kw):
     nlp = build(problem, HermiteSimpson())
     der = structured_derivatives(nlp, codegen="off")
     new = NLPBounds(nlp.lbx, nlp.ubx, nlp.lbg, nlp.ubg)
-    return nlp, predict(der.jac_g, der.hess_lag, der.g, previous.x_nlp, previous.lam_x,
+    return nlp, predict(der.jac_g, der.hess_lag, previous.x_nlp, previous.lam_x,
                         previous.lam_g, new, **kw)
 
 
