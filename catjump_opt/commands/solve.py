@@ -69,8 +69,10 @@ def run(args) -> int:
         pr = r.predictor
         print("warm start: " + (
             f"moved along the previous solution's tangent (step {pr['step']:.3g}"
-            + (", shortened to 1" if pr["shortened"] else "")
-            + f", {pr['active_rows']} active rows, {pr['time_s']:.2f} s)" if pr["used"]
+            + (f", shortened to {pr['max_step']:g}" if pr["shortened"] else "")
+            + f", {pr['active_rows']} active rows, {pr['time_s']:.2f} s"
+            + f"; Ipopt's barrier from {pr['mu_init']:g})"
+            if pr["used"]
             else "the tangent could not be computed; started from the previous solution"))
     print(f"status: {r.status}  success: {r.success}")
     print(f"iterations: {r.iterations}  objective: {r.objective:.6g}  "

@@ -77,6 +77,8 @@ class Prediction:
         Sizes of the active set.
     time_s : float
         Wall time of the prediction (derivatives, factorization, solve) [s].
+    max_step : float
+        The step length it was shortened to when ``shortened``.
     used : bool
         False when the KKT system could not be solved (singular, or a non-finite step, e.g.
         from a point that is no optimum): ``x`` and the multipliers are then the old ones.
@@ -90,44 +92,103 @@ class Prediction:
     active_rows: int
     active_bounds: int
     time_s: float
+    max_step: float = MAX_STEP
     used: bool = True
 
     def summary(self) -> dict:
         return {"used": self.used, "step": self.step, "shortened": self.shortened,
-                "active_rows": self.active_rows, "active_bounds": self.active_bounds,
-                "time_s": self.time_s}
+                "max_step": self.max_step, "active_rows": self.active_rows,
+                "active_bounds": self.active_bounds, "time_s": self.time_s}
 
 
-def _solve_symmetric(U: ca.DM, rhs: np.ndarray, rtol: float = 1e-6) -> np.ndarray:
-    """``K^-1 rhs`` for the symmetric sparse ``K`` whose upper triangle is ``U``.
+@dataclass(frozen=True)
+class _SymmetricTriplets:
+    """A symmetric ``N x N`` sparse matrix by the triplets of its upper triangle (no
+    duplicates).  Assembled in numpy: CasADi's ``DM`` algebra (``blockcat``, slicing,
+    transposes) took ~20 ms for the jump's KKT matrix, this ~3 ms."""
 
-    First MUMPS (CasADi's ``Linsol``, the library Ipopt uses), with one step of iterative
-    refinement when the residual ``|K x - rhs|`` is above ``rtol |rhs|``: 30-40 ms for the
-    wall jump's 5,736 rows.  Its symmetric mode does not pivot for indefiniteness, so when
-    the refined residual is still too large (e.g. an unregularised KKT matrix with a zero
-    block) the system is solved again with SuperLU (scipy, partial pivoting; ~140 ms for the
-    jump).
+    n: int
+    row: np.ndarray
+    col: np.ndarray
+    val: np.ndarray
+
+    @staticmethod
+    def summed(n: int, row: np.ndarray, col: np.ndarray, val: np.ndarray
+               ) -> _SymmetricTriplets:
+        """From upper-triangle triplets that may repeat (repeats are added)."""
+        key, inv = np.unique(col.astype(np.int64) * n + row, return_inverse=True)
+        return _SymmetricTriplets(n, key % n, key // n, np.bincount(inv, weights=val))
+
+    def upper_dm(self) -> ca.DM:
+        """The upper triangle as a CasADi ``DM`` (column-major, as ``Linsol`` wants it)."""
+        colind = np.searchsorted(self.col, np.arange(self.n + 1))  # sorted by column, row
+        sp = ca.Sparsity(self.n, self.n, colind.tolist(), self.row.tolist())
+        return ca.DM(sp, self.val)
+
+    def matvec(self, x: np.ndarray) -> np.ndarray:
+        """``K x`` for the whole symmetric ``K``."""
+        off = self.row != self.col
+        return (np.bincount(self.row, self.val * x[self.col], self.n)
+                + np.bincount(self.col[off], self.val[off] * x[self.row[off]], self.n))
+
+
+def _solve_symmetric(K: _SymmetricTriplets, rhs: np.ndarray, rtol: float = 1e-4
+                     ) -> np.ndarray:
+    """``K^-1 rhs`` for a symmetric sparse ``K``.
+
+    First MUMPS (CasADi's ``Linsol``, the library Ipopt uses): one factorization and solve,
+    17-27 ms for the wall jump's 5,736 rows (each ``Linsol.solve`` factorizes afresh, so there
+    is no separate ``nfact``).  A predictor needs no more accuracy than ``rtol``: the relative
+    residual ``|K x - rhs| / |rhs|`` is ~5e-6 for the jump.  Above ``rtol`` one step of
+    iterative refinement follows (a second factorization).  MUMPS's symmetric mode does not
+    pivot for indefiniteness, so when the refined residual is still too large (e.g. an
+    unregularised KKT matrix with a zero block) the system is solved again with SuperLU
+    (scipy, partial pivoting; ~140 ms for the jump, plus ~0.5 s to import ``scipy.sparse``).
     """
-    K = U + ca.triu(U, False).T
+    U = K.upper_dm()
     lin = ca.Linsol("predictor", "mumps", U.sparsity(), {"symmetric": True})
-    lin.sfact(U)
-    lin.nfact(U)
-    b = ca.DM(rhs)
     scale = max(float(np.abs(rhs).max(initial=0.0)), np.finfo(float).tiny)
-    x = lin.solve(U, b)
+    x = np.asarray(lin.solve(U, ca.DM(rhs)), dtype=float).ravel()
     for refine in (True, False):
-        r = b - ca.mtimes(K, x)
-        out = np.asarray(x, dtype=float).ravel()
-        if np.all(np.isfinite(out)) and np.abs(np.asarray(r)).max(initial=0.0) <= rtol * scale:
-            return out
+        r = rhs - K.matvec(x)
+        if np.all(np.isfinite(x)) and np.abs(r).max(initial=0.0) <= rtol * scale:
+            return x
         if refine:
-            x = x + lin.solve(U, r)
+            x = x + np.asarray(lin.solve(U, ca.DM(r)), dtype=float).ravel()
     import scipy.sparse as sp
     import scipy.sparse.linalg as sla
 
-    r, c = K.sparsity().get_triplet()
-    Ks = sp.csc_matrix((np.asarray(K.nonzeros(), dtype=float), (r, c)), shape=K.shape)
+    off = K.row != K.col
+    Ks = sp.csc_matrix((np.concatenate([K.val, K.val[off]]),
+                        (np.concatenate([K.row, K.col[off]]),
+                         np.concatenate([K.col, K.row[off]]))), shape=(K.n, K.n))
     return sla.splu(Ks, permc_spec="COLAMD").solve(rhs)
+
+
+def _triplets(M: ca.DM) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Row, column and value arrays of a sparse ``DM``'s nonzeros."""
+    sp = M.sparsity()
+    col = np.repeat(np.arange(M.shape[1]), np.diff(np.asarray(sp.colind())))
+    return np.asarray(sp.row(), dtype=np.int64), col, np.asarray(M.nonzeros(), dtype=float)
+
+
+def _kkt(J: ca.DM, Hu: ca.DM, ig: np.ndarray, ib: np.ndarray, primal_reg: float,
+         dual_reg: float) -> _SymmetricTriplets:
+    """The regularised KKT matrix ``[[H + d_p I, A^T], [A, -d_d I]]``, ``A = [J[ig]; I[ib]]``."""
+    n = J.shape[1]
+    m = ig.size + ib.size
+    hr, hc, hv = _triplets(Hu)
+    jr, jc, jv = _triplets(J)
+    pos = np.full(J.shape[0], -1)
+    pos[ig] = np.arange(ig.size)
+    keep = pos[jr] >= 0
+    diag = np.arange(n + m)
+    return _SymmetricTriplets.summed(
+        n + m,
+        np.concatenate([hr, jc[keep], ib, diag]),
+        np.concatenate([hc, n + pos[jr[keep]], n + ig.size + np.arange(ib.size), diag]),
+        np.concatenate([hv, jv[keep], np.ones(ib.size),
+                        np.r_[np.full(n, primal_reg), np.full(m, -dual_reg)]]))
 
 
 def _active(lam: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: float
@@ -170,20 +231,16 @@ def predict(jac_g: ca.Function, hess_lag: ca.Function, x: np.ndarray,
     Hu = ca.DM(hess_lag(x, none, 1.0, lam_g))  # upper triangle
     ig, g_to = _active(lam_g, new.lbg, new.ubg, active_tol)
     ib, x_to = _active(lam_x, new.lbx, new.ubx, active_tol)
-    E = ca.DM(ca.Sparsity.triplet(ib.size, n, list(range(ib.size)), ib.tolist()), 1.0)
-    A = ca.vertcat(J[ig.tolist(), :], E)
-    m = A.shape[0]
-    U = ca.blockcat([[Hu + primal_reg * ca.DM.eye(n), A.T],
-                     [ca.DM(m, n), -dual_reg * ca.DM.eye(m)]])
+    K = _kkt(J, Hu, ig, ib, primal_reg, dual_reg)
     rhs = np.concatenate([np.zeros(n), g_to - gx[ig], x_to - x[ib]])
     try:
-        sol = _solve_symmetric(U, rhs)
+        sol = _solve_symmetric(K, rhs)
     except RuntimeError:  # SuperLU: "Factor is exactly singular"
-        sol = np.full(n + m, np.nan)
+        sol = np.full(K.n, np.nan)
     if not np.all(np.isfinite(sol)):
         return Prediction(x=x, lam_x=lam_x, lam_g=lam_g, step=float("nan"), shortened=False,
                           active_rows=int(ig.size), active_bounds=int(ib.size),
-                          time_s=time.perf_counter() - t0, used=False)
+                          time_s=time.perf_counter() - t0, max_step=max_step, used=False)
     dx, dlam = sol[:n], sol[n:]
     step = float(np.abs(dx).max(initial=0.0))
     scale = min(1.0, max_step / step) if step > 0 else 1.0
@@ -197,4 +254,4 @@ def predict(jac_g: ca.Function, hess_lag: ca.Function, x: np.ndarray,
         lam[flipped] = 0.0
     return Prediction(x=x_new, lam_x=lx, lam_g=lg, step=step, shortened=scale < 1.0,
                       active_rows=int(ig.size), active_bounds=int(ib.size),
-                      time_s=time.perf_counter() - t0)
+                      time_s=time.perf_counter() - t0, max_step=max_step)

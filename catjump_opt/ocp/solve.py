@@ -48,6 +48,12 @@ _WARM_IPOPT = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-9,
 # mu_init of a warm start: measured on wall_roof_jump.toml over five changes (roof +-2 cm,
 # +5 cm, wall -2 cm, tau_max -5 %): 1e-6 took 21/15/78/106/147 iterations, 1e-5 16/17/72/84/29
 # (3e-6: 12/16/72/114/22; 1e-4 and below 1e-6 worse), so 1e-5.
+#: ``mu_init`` of a warm start moved by the tangential predictor (a full step, not shortened):
+#: the predicted point is near the new optimum, and a larger barrier would first push it off
+#: the active bounds.  Measured on wall_roof_jump.toml (roof +2/-2/+5 cm): 1e-5 9/16/14,
+#: 1e-6 8/16/14, 1e-7 7/14/14, 1e-8 7/15/14 iterations.  A shortened step (a moved wall: the
+#: crouch moves too) keeps 1e-5 (88 iterations; 1e-7: 109).
+PREDICTED_MU_INIT = 1e-7
 
 
 @dataclass(frozen=True)
@@ -463,8 +469,6 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
     opts.update(casadi_user)
     opts["ipopt"] = ipopt_opts
     t_start = time.perf_counter()
-    solver_key = (derivatives, cg_mode, repr(sorted(ipopt_opts.items())),
-                  repr(sorted(casadi_user.items())))
     compiled: tuple[str, ...] = ()
     g_expr = nlp.g
     der = None  # the structured Derivatives in use, if any
@@ -484,11 +488,6 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
             opts.update(der.options(exact_hessian=exact))
             compiled = tuple(der.compiled)
             g_expr = der.g(nlp.x)
-    cb = None
-    if progress is not None:
-        cb = _IterationCallback(nlp, progress, t_start)
-        opts["iteration_callback"] = cb
-        solver_key = None  # a fresh callback: a fresh solver
     args: dict[str, Any] = {"x0": x0, "lbx": nlp.lbx, "ubx": nlp.ubx, "lbg": nlp.lbg,
                             "ubg": nlp.ubg}
     bounds = NLPBounds(np.asarray(nlp.lbx, float), np.asarray(nlp.ubx, float),
@@ -503,9 +502,18 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
         prediction = predict(der.jac_g, der.hess_lag, x0, lam_x0, lam_g0, bounds, **kw)
         args["x0"] = prediction.x
         lam_x0, lam_g0 = prediction.lam_x, prediction.lam_g
+        if prediction.used and not prediction.shortened and "mu_init" not in ipopt_user:
+            ipopt_opts["mu_init"] = PREDICTED_MU_INIT
+    solver_key = (derivatives, cg_mode, repr(sorted(ipopt_opts.items())),
+                  repr(sorted(casadi_user.items())))
     if lam_x0 is not None:
         args["lam_x0"] = lam_x0
         args["lam_g0"] = lam_g0
+    cb = None
+    if progress is not None:
+        cb = _IterationCallback(nlp, progress, t_start)
+        opts["iteration_callback"] = cb
+        solver_key = None  # a fresh callback: a fresh solver
     status = "Unknown"
     stats: dict[str, Any] = {}
     setup_time = 0.0
@@ -543,7 +551,9 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
                    int(stats.get("iter_count", 0)), solve_time, eval_time, cb_time,
                    build_time + setup_time)
     return dataclasses.replace(res, evaluations=evals, compiled_blocks=compiled, bounds=bounds,
-                               predictor=prediction.summary() if prediction else None)
+                               predictor=({**prediction.summary(),
+                                          "mu_init": ipopt_opts.get("mu_init")}
+                                         if prediction else None))
 
 
 def _package(nlp: NLP, x_opt: np.ndarray, lam_x: np.ndarray, lam_g: np.ndarray, status: str,

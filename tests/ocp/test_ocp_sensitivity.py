@@ -17,7 +17,8 @@ from ocp_problems import brachistochrone, double_integrator
 from catjump_opt.ocp import HermiteSimpson, ProblemSpec, from_result, solve
 from catjump_opt.ocp.assembly import structured_derivatives
 from catjump_opt.ocp.build import build
-from catjump_opt.ocp.sensitivity import NLPBounds, predict
+from catjump_opt.ocp.sensitivity import NLPBounds, _kkt, _solve_symmetric, predict
+from catjump_opt.ocp.solve import PREDICTED_MU_INIT
 
 
 def _transfer(d: float, n: int = 20) -> ProblemSpec:
@@ -69,6 +70,50 @@ def test_nonlinear_prediction_is_the_derivative_of_the_optimum():
     got = p.x - old.x_nlp
     assert np.abs(want).max() > 10 * h * 1e-3  # the optimum does move
     assert np.abs(got - want).max() < 0.02 * np.abs(want).max()
+
+
+def test_kkt_assembly_and_solve_against_dense_numpy():
+    """The numpy triplet assembly of the regularised KKT matrix, its symmetric product and
+    the MUMPS solve, against the same matrix written densely (random sparse H and J)."""
+    import casadi as ca
+
+    rng = np.random.default_rng(3)
+    n, m_all = 9, 7
+    H = rng.normal(size=(n, n)) * (rng.random((n, n)) < 0.4)
+    H = H + H.T + 4 * np.eye(n)
+    J = rng.normal(size=(m_all, n)) * (rng.random((m_all, n)) < 0.5)
+    J[:, 0] += 1.0  # no empty row
+    ig, ib = np.array([1, 2, 5]), np.array([0, 4])
+    dp, dd = 0.3, 0.01
+    K = _kkt(ca.sparsify(ca.DM(J)), ca.sparsify(ca.triu(ca.DM(H))), ig, ib, dp, dd)
+    A = np.vstack([J[ig], np.eye(n)[ib]])
+    m = A.shape[0]
+    want = np.block([[H + dp * np.eye(n), A.T], [A, -dd * np.eye(m)]])
+    got = np.zeros((n + m, n + m))
+    got[K.row, K.col] = K.val
+    assert np.all(K.row <= K.col)  # the upper triangle only
+    np.testing.assert_allclose(np.triu(want), got, atol=1e-14)
+    v = rng.normal(size=n + m)
+    np.testing.assert_allclose(K.matvec(v), want @ v, atol=1e-12)
+    np.testing.assert_allclose(_solve_symmetric(K, v), np.linalg.solve(want, v), atol=1e-10)
+
+
+def test_warm_barrier_starts_small_after_a_full_predicted_step():
+    """A full predicted step starts Ipopt's barrier at PREDICTED_MU_INIT, a shortened one at
+    the warm default (1e-5), and a user's mu_init wins."""
+    old = solve(_transfer(1.0), HermiteSimpson())
+    full = solve(_transfer(1.05), HermiteSimpson(), guess=from_result(old))
+    short = solve(_transfer(1.05), HermiteSimpson(), guess=from_result(old),
+                  predictor={"max_step": 1e-3})
+    mine = solve(_transfer(1.05), HermiteSimpson(), guess=from_result(old),
+                 options={"mu_init": 1e-3})
+    assert full.success and short.success and mine.success
+    assert not full.predictor["shortened"] and full.predictor["mu_init"] == PREDICTED_MU_INIT
+    assert short.predictor["shortened"] and short.predictor["mu_init"] == 1e-5
+    assert short.predictor["max_step"] == 1e-3
+    assert mine.predictor["mu_init"] == 1e-3
+    for r in (full, short, mine):
+        assert r.objective == pytest.approx(6 * 1.05**2, rel=1e-6)
 
 
 def test_long_steps_are_shortened():
