@@ -19,4 +19,8 @@ os.environ["CATJUMP_CACHE_DIR"] = _CACHE
 # the tests compare compiled and SX derivatives, not their speed: gcc -O0 compiles ~4x faster
 # than the default -O1 (tests/ocp/test_ocp_codegen.py checks -O1 once)
 os.environ.setdefault("CATJUMP_CC_OPT", "-O0")
+# tests monkeypatch the builders of a problem (the posture search, the IK, phase parts): a
+# problem read back from the disk cache would bypass them.  tests/jump/test_problem_cache.py
+# turns it on where it is the subject.
+os.environ.setdefault("CATJUMP_PROBLEM_CACHE", "off")
 atexit.register(shutil.rmtree, _CACHE, ignore_errors=True)

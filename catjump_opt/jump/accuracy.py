@@ -32,6 +32,7 @@ import numpy as np
 
 from catjump_opt.jump.phases import n_torque_states
 from catjump_opt.jump.problem import JumpProblem
+from catjump_opt.jump.problem_cache import source_digest
 from catjump_opt.ocp.assembly import compiled_functions
 from catjump_opt.rk4 import linear_input_rk4
 from catjump_opt.sim.fast_dynamics import chol, chol_solve
@@ -117,20 +118,25 @@ def _steps(todo, codegen: str | None) -> dict[str, ca.Function]:
     (:func:`view_forward_dynamics_sx`) when the cache has them, else on the model's MX KKT
     solve (faster in the virtual machines than the SX expression).
 
-    The cache is looked up by the serialized MX dynamics (the model) and the code that builds
-    the SX ones, so that a hit builds no expression.  (A whole compiled RK4 step measured no
-    faster, 0.19 s for the wall jump's check, and its 27k instructions per view take ~30 s of
-    gcc -O1 instead of ~5 s.)
+    The cache is looked up by what builds the dynamics: the view's name and robot
+    parameters (a view is a deterministic function of them), the contact mode, the source of
+    the model's modules and of the code that builds the SX dynamics; so a hit builds no
+    expression.  (Keyed by the serialized MX dynamics instead, the key took 45 ms to compute
+    and differed for views read back from the problem cache.  A whole compiled RK4 step
+    measured no faster, 0.19 s for the wall jump's check, and its 27k instructions per view
+    take ~30 s of gcc -O1 instead of ~5 s.)
     """
     keys = {pm.name: f"{pm.view.name}.{pm.mode.ident}" for pm, _ in todo}
     first = {keys[pm.name]: pm for pm, _ in reversed(todo)}  # one phase per (view, mode)
-    mx = {k: pm.view.forward_dynamics(pm.mode) for k, pm in first.items()}
+    model = source_digest("model", "params.py").hex()
     got = compiled_functions(
         {k: functools.partial(view_forward_dynamics_sx, pm.view, pm.mode)
          for k, pm in first.items()},
-        {k: ["view_forward_dynamics", mx[k].serialize(), _dynamics_code()] for k in first},
+        {k: ["view_forward_dynamics", pm.view.name, repr(pm.view.params), pm.mode.ident,
+             model, _dynamics_code()] for k, pm in first.items()},
         codegen)
-    steps = {k: _rk4_step(got.get(k, mx[k]), pm.n, pm.view.n_params) for k, pm in first.items()}
+    steps = {k: _rk4_step(got[k] if k in got else pm.view.forward_dynamics(pm.mode), pm.n,
+                          pm.view.n_params) for k, pm in first.items()}
     return {name: steps[k] for name, k in keys.items()}
 
 
@@ -142,15 +148,16 @@ def _view_params(result, pm, spec) -> np.ndarray:
 
 def _chained(step: ca.Function, nx: int, substeps: int, p: np.ndarray) -> ca.Function:
     """``(x0 (nx), taus (6, substeps + 1), h) -> x`` after ``substeps`` RK4 steps of ``step``
-    with the parameters ``p``."""
-    sym = ca.MX if step.is_a("MXFunction") else ca.SX
-    x0 = sym.sym("x0", nx)
-    taus = sym.sym("taus", 6, substeps + 1)
-    h = sym.sym("h")
-    x = x0
-    for k in range(substeps):
-        x = step(x, taus[:, k], taus[:, k + 1], h, p)
-    return ca.Function("rk4_chain", [x0, taus, h], [x])
+    with the parameters ``p``: a ``mapaccum`` of the step (the same arithmetic as unrolling
+    the steps into one expression, which took ~16 ms per phase to build, 0.08 s of the wall
+    jump's check)."""
+    acc = step.mapaccum("rk4_steps", substeps)
+    x0 = ca.MX.sym("x0", nx)
+    taus = ca.MX.sym("taus", 6, substeps + 1)
+    h = ca.MX.sym("h")
+    xs = acc(x0, taus[:, :substeps], taus[:, 1:], ca.repmat(h, 1, substeps),
+             ca.repmat(ca.DM(p), 1, substeps))
+    return ca.Function("rk4_chain", [x0, taus, h], [xs[:, -1]])
 
 
 def integration_errors(problem: JumpProblem, result, substeps: int = 40,
@@ -279,13 +286,31 @@ def momentum_function(view, mode) -> ca.Function:
     return ca.Function("momentum", [qv, dqv, p], [L, M])
 
 
-def momentum_balance(view, mode, t, x, p) -> tuple[np.ndarray, np.ndarray]:
+def _momentum_functions(phases, codegen: str | None) -> dict[str, ca.Function]:
+    """Per phase, its :func:`momentum_function`: compiled from the cache when it has it (keyed
+    like :func:`_steps`: a hit builds no expression; 16 ms per phase to build otherwise)."""
+    keys = {pm.name: f"{pm.view.name}.{pm.mode.ident}" for pm in phases}
+    first = {keys[pm.name]: pm for pm in reversed(phases)}
+    model = source_digest("model", "params.py").hex()
+    code = inspect.getsource(momentum_function)
+    got = compiled_functions(
+        {k: functools.partial(momentum_function, pm.view, pm.mode) for k, pm in first.items()},
+        {k: ["momentum", pm.view.name, repr(pm.view.params), pm.mode.ident, model, code]
+         for k, pm in first.items()}, codegen)
+    fs = {k: got[k] if k in got else momentum_function(pm.view, pm.mode)
+          for k, pm in first.items()}
+    return {name: fs[k] for name, k in keys.items()}
+
+
+def momentum_balance(view, mode, t, x, p, f: ca.Function | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """``(L, L_balance)`` along the rows ``t`` (N,), ``x`` (N, >= 2n) of one phase's view.
 
     The external moment is integrated with the trapezoidal rule between the rows, so pass
-    densely sampled rows (e.g. ``result.dense(20)``) for a tight balance.
+    densely sampled rows (e.g. ``result.dense(20)``) for a tight balance.  ``f``: the view's
+    :func:`momentum_function` if already built.
     """
-    f = momentum_function(view, mode)
+    f = momentum_function(view, mode) if f is None else f
     n = view.n
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float)
@@ -294,8 +319,8 @@ def momentum_balance(view, mode, t, x, p) -> tuple[np.ndarray, np.ndarray]:
     return L, Lb
 
 
-def phase_momentum_balance(problem: JumpProblem, result, n_per_interval: int = 20
-                           ) -> dict[str, MomentumBalance]:
+def phase_momentum_balance(problem: JumpProblem, result, n_per_interval: int = 20,
+                           codegen: str | None = None) -> dict[str, MomentumBalance]:
     """Per phase, the angular-momentum balance (:func:`momentum_function`).
 
     Only gravity (and a stance toe's joint friction) has a moment about the pinned toe of a
@@ -304,15 +329,18 @@ def phase_momentum_balance(problem: JumpProblem, result, n_per_interval: int = 2
     between its points that the true dynamics cannot supply — the signature of an unresolved
     phase (the default wall-jump push drifts by 0.7-1.2 N·m·s, see docs/ocp.md).  Rows:
     ``result.dense(n_per_interval)``.  A double stance is left out (the held fore toe's force
-    has a moment about the hind toe).
+    has a moment about the hind toe).  ``codegen`` as for :func:`integration_errors` (the
+    momentum Functions compiled in the cache).
     """
     dense = result.dense(n_per_interval)
     out: dict[str, MomentumBalance] = {}
-    for pm, spec in zip(problem.phases, problem.spec.phases, strict=True):
-        if pm.is_double:  # the held fore toe's force has a moment too: no closed balance
-            continue
+    # the held fore toe's force of a double stance has a moment too: no closed balance
+    todo = [(pm, spec) for pm, spec in zip(problem.phases, problem.spec.phases, strict=True)
+            if not pm.is_double]
+    fs = _momentum_functions([pm for pm, _ in todo], codegen)
+    for pm, spec in todo:
         seg = dense.segment(pm.name)
         p = _view_params(result, pm, spec)
-        L, Lb = momentum_balance(pm.view, pm.mode, seg.t, seg.x, p)
+        L, Lb = momentum_balance(pm.view, pm.mode, seg.t, seg.x, p, fs[pm.name])
         out[pm.name] = MomentumBalance(pm.name, np.asarray(seg.t, dtype=float), L, Lb)
     return out

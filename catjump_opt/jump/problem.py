@@ -155,9 +155,21 @@ def build_jump_problem(cfg: ProblemConfig, cache: JumpCache | None = None) -> Ju
     """Assemble the phases, links, bounds and initial posture of ``cfg``.
 
     ``cache`` (optional) reuses the coordinate views and the selected posture of an earlier
-    build with the same inputs.
+    build with the same inputs.  Without it, a build of the same config in an earlier process
+    is read back from disk (:mod:`catjump_opt.jump.problem_cache`, ~0.1 s instead of ~0.4 s).
     """
-    memo = cache if cache is not None else JumpCache()
+    if cache is None:
+        from catjump_opt.jump import problem_cache
+
+        problem = problem_cache.load(cfg)
+        if problem is None:
+            problem = _build(cfg, JumpCache())
+            problem_cache.store(cfg, problem)
+        return problem
+    return _build(cfg, cache)
+
+
+def _build(cfg: ProblemConfig, memo: JumpCache) -> JumpProblem:
     vkey = repr(cfg.robot)
     if vkey not in memo.views:
         memo.views[vkey] = {name: build_view(name, cfg.robot)

@@ -660,26 +660,31 @@ def _dense_segment(name: str, ps: PhaseSolution, tr: Transcription, n: int) -> S
     N = lay.n_intervals
     own_x = np.asarray(tr.x_tau)
     uz_t = np.asarray(tr.uz_tau)
+    grid = np.linspace(0.0, 1.0, n + 1)[:-1]
+    taus = np.unique(np.concatenate([grid, own_x, uz_t[uz_t < 1.0]]))
+    # the transcription's own points among taus (the same in every interval): raw values there
+    near_x = np.abs(taus[:, None] - own_x[None, :]) < 1e-12
+    near_uz = np.abs(taus[:, None] - uz_t[None, :]) < 1e-12
+    mx, jx = np.nonzero(near_x)
+    mu, ju = np.nonzero(near_uz)
+    _, first = np.unique(mx, return_index=True)
+    mx, jx = mx[first], jx[first]
+    _, first = np.unique(mu, return_index=True)
+    mu, ju = mu[first], ju[first]
+    is_knot0 = near_uz.any(axis=1)
+    # an interior knot carries the u/z of the interval ending there
+    carry = (taus == 0.0) & ~is_knot0 & (not tr.shares_end_uz)
     ts, xs, us, zs, kn = [], [], [], [], []
     for k in range(N):
-        grid = np.linspace(0.0, 1.0, n + 1)[:-1]
-        taus = np.unique(np.concatenate([grid, own_x, uz_t[uz_t < 1.0]]))
         x, u, z = _interval_poly(ps, tr, k, taus)
-        is_knot = np.array([np.any(np.abs(uz_t - s) < 1e-12) for s in taus])
-        # raw values at the transcription's own points
-        for m, s in enumerate(taus):
-            jx = np.nonzero(np.abs(own_x - s) < 1e-12)[0]
-            if jx.size:
-                x[m] = pv.X[:, lay.x_cols[k, jx[0]]]
-            ju = np.nonzero(np.abs(uz_t - s) < 1e-12)[0]
-            if ju.size:
-                u[m] = pv.U[:, lay.uz_cols[k, ju[0]]]
-                z[m] = pv.Z[:, lay.uz_cols[k, ju[0]]]
-            elif s == 0.0 and k > 0 and not tr.shares_end_uz:
-                # an interior knot carries the u/z of the interval ending there
-                u[m] = pv.U[:, lay.uz_cols[k - 1, -1]]
-                z[m] = pv.Z[:, lay.uz_cols[k - 1, -1]]
-                is_knot[m] = True
+        is_knot = is_knot0.copy()
+        x[mx] = pv.X[:, lay.x_cols[k, jx]].T
+        u[mu] = pv.U[:, lay.uz_cols[k, ju]].T
+        z[mu] = pv.Z[:, lay.uz_cols[k, ju]].T
+        if k > 0 and carry.any():
+            u[carry] = pv.U[:, lay.uz_cols[k - 1, -1]]
+            z[carry] = pv.Z[:, lay.uz_cols[k - 1, -1]]
+            is_knot[carry] = True
         ts.append(ps.t0 + pv.T * (lay.starts[k] + lay.fractions[k] * taus))
         xs.append(x)
         us.append(u)

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 from jump_helpers import integrate_under_ramp
 
-from catjump_opt.jump.accuracy import momentum_balance, momentum_function
+from catjump_opt.jump.accuracy import _momentum_functions, momentum_balance, momentum_function
 from catjump_opt.model.coordinates import redundant_to_minimal, redundant_to_pinned
+from catjump_opt.ocp.assembly import compiler
 
 
 @pytest.fixture(scope="module")
@@ -73,3 +74,22 @@ def test_flight_conserves_momentum_about_the_com_and_a_jump_breaks_it(wall_jump)
     X2[50:, n + 2] += 1.0  # the body angle's rate jumps by 1 rad/s half-way
     L2, Lb2 = momentum_balance(pm.view, pm.mode, grid, X2, [])
     assert np.abs(L2 - Lb2).max() > 1e-3
+
+
+@pytest.mark.skipif(compiler() is None, reason="no C compiler")
+def test_compiled_momentum_functions_equal_the_sx_ones(push, wall_jump, tmp_path, monkeypatch):
+    """``codegen='on'`` compiles the momentum Functions into the cache, ``'auto'`` takes them;
+    the balance along the integrated push equals the SX one to rounding."""
+    monkeypatch.setenv("CATJUMP_CACHE_DIR", str(tmp_path))
+    pm, anchor, grid, X = push
+    phases = [pm, wall_jump.phase("flight1"), wall_jump.phase("flight2")]
+    assert _momentum_functions(phases, "auto")["push"].is_a("SXFunction")  # empty cache
+    on = _momentum_functions(phases, "on")
+    auto = _momentum_functions(phases, "auto")
+    assert not auto["push"].is_a("SXFunction")  # the compiled library
+    assert auto["flight1"] is auto["flight2"]  # one Function per view and contact mode
+    ref = momentum_balance(pm.view, pm.mode, grid, X, anchor)
+    for fs in (on, auto):
+        got = momentum_balance(pm.view, pm.mode, grid, X, anchor, fs["push"])
+        for g, r in zip(got, ref, strict=True):
+            np.testing.assert_allclose(g, r, rtol=1e-12, atol=1e-14)
