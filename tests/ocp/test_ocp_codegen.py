@@ -7,6 +7,7 @@ agree to rounding, 1e-12).  Every test writes its cache into a temporary folder
 
 from __future__ import annotations
 
+import dataclasses
 import io
 from pathlib import Path
 
@@ -195,7 +196,9 @@ def test_failed_compilation_is_reported(monkeypatch, tmp_path):
 @needs_cc
 @pytest.mark.slow
 def test_jump_problem_compiled_derivatives_equal_the_sx_ones():
-    """The robot jump (coarse mesh): five libraries of 1-2 MB of C (~20 s of gcc)."""
+    """The robot jump (coarse mesh), its push and first flight (a stance and a flight block and
+    the rest block: the kick and the landing are stances of the same code): three libraries
+    of 1-2 MB of C."""
     from catjump_opt.bench import with_intervals
     from catjump_opt.config import load_config
     from catjump_opt.jump.guess import initial_guess
@@ -204,11 +207,17 @@ def test_jump_problem_compiled_derivatives_equal_the_sx_ones():
 
     cfg = load_config(Path(__file__).resolve().parents[2] / "problems/wall_roof_jump.toml")
     jp = build_jump_problem(with_intervals(cfg, divisor=6))
-    nlp = build(jp.spec, HermiteSimpson())
+    spec = dataclasses.replace(jp.spec, phases=jp.spec.phases[:2], links=jp.spec.links[:1])
+    nlp = build(spec, HermiteSimpson())
     d_sx = structured_derivatives(nlp, codegen="off")
     d_c = structured_derivatives(nlp, codegen="on")
     assert set(d_c.compiled) == {b.phase for b in nlp.blocks} | {REST}
-    x0, _, _ = initial_point(nlp, initial_guess(jp))
+    g = initial_guess(jp)
+    keep = {ph.name for ph in spec.phases}
+    g = dataclasses.replace(g, phases={k: v for k, v in g.phases.items() if k in keep},
+                            links={k: v for k, v in g.links.items()
+                                   if k in {lk.name for lk in spec.links}})
+    x0, _, _ = initial_point(nlp, g)
     rng = np.random.default_rng(5)
     for _ in range(2):
         x = x0 + 0.01 * rng.normal(size=x0.size)
