@@ -30,6 +30,10 @@ variables and ~2,600 active rows, derivatives included.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import os
+import sys
 import time
 from dataclasses import dataclass
 
@@ -138,7 +142,8 @@ def _solve_symmetric(K: _SymmetricTriplets, rhs: np.ndarray, rtol: float = 1e-4
 
     First MUMPS (CasADi's ``Linsol``, the library Ipopt uses): one factorization and solve,
     17-27 ms for the wall jump's 5,736 rows (each ``Linsol.solve`` factorizes afresh, so there
-    is no separate ``nfact``).  A predictor needs no more accuracy than ``rtol``: the relative
+    is no separate ``nfact``; CasADi's own sparse LDL^T took 50 % longer, its symbolic
+    analysis alone ~28 ms).  A predictor needs no more accuracy than ``rtol``: the relative
     residual ``|K x - rhs| / |rhs|`` is ~5e-6 for the jump.  Above ``rtol`` one step of
     iterative refinement follows (a second factorization).  MUMPS's symmetric mode does not
     pivot for indefiniteness, so when the refined residual is still too large (e.g. an
@@ -147,14 +152,18 @@ def _solve_symmetric(K: _SymmetricTriplets, rhs: np.ndarray, rtol: float = 1e-4
     """
     U = K.upper_dm()
     lin = ca.Linsol("predictor", "mumps", U.sparsity(), {"symmetric": True})
-    scale = max(float(np.abs(rhs).max(initial=0.0)), np.finfo(float).tiny)
-    x = np.asarray(lin.solve(U, ca.DM(rhs)), dtype=float).ravel()
-    for refine in (True, False):
-        r = rhs - K.matvec(x)
-        if np.all(np.isfinite(x)) and np.abs(r).max(initial=0.0) <= rtol * scale:
-            return x
-        if refine:
-            x = x + np.asarray(lin.solve(U, ca.DM(r)), dtype=float).ravel()
+    try:
+        scale = max(float(np.abs(rhs).max(initial=0.0)), np.finfo(float).tiny)
+        x = np.asarray(lin.solve(U, ca.DM(rhs)), dtype=float).ravel()
+        for refine in (True, False):
+            r = rhs - K.matvec(x)
+            if np.all(np.isfinite(x)) and np.abs(r).max(initial=0.0) <= rtol * scale:
+                return x
+            if refine:
+                x = x + np.asarray(lin.solve(U, ca.DM(r)), dtype=float).ravel()
+    finally:
+        with _quiet_c_stdout():  # MUMPS prints a banner on the C stdout when it is freed
+            del lin
     import scipy.sparse as sp
     import scipy.sparse.linalg as sla
 
@@ -163,6 +172,49 @@ def _solve_symmetric(K: _SymmetricTriplets, rhs: np.ndarray, rtol: float = 1e-4
                         (np.concatenate([K.row, K.col[off]]),
                          np.concatenate([K.col, K.row[off]]))), shape=(K.n, K.n))
     return sla.splu(Ks, permc_spec="COLAMD").solve(rhs)
+
+
+def _flush_native_stdout() -> None:
+    """Flush C stdio and every loaded gfortran runtime's units (Linux; else C stdio only)."""
+    try:
+        with open("/proc/self/maps") as fh:
+            paths = {ln.split()[-1] for ln in fh if "libgfortran" in ln}
+    except OSError:
+        paths = set()
+    for path in sorted(paths):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(path)._gfortran_flush_i4(None)
+    ctypes.CDLL(None).fflush(None)
+
+
+@contextlib.contextmanager
+def _quiet_c_stdout():
+    """File descriptor 1 on the null device for the block, native buffers flushed on both
+    sides.
+
+    CasADi's MUMPS interface frees its instance with ``JOB = -2``, and MUMPS (Fortran) then
+    prints "Entering DMUMPS ... with JOB = -2" on unit 6, the process's ``stdout``: on the
+    console of every warm command and sweep worker, or at exit into a redirected log (gfortran
+    buffers regular files).  Without a C library or file descriptor 1 (some embedded
+    interpreters) the block runs as it is.
+    """
+    try:
+        sys.stdout.flush()
+        _flush_native_stdout()
+        saved = os.dup(1)
+    except (OSError, AttributeError, ValueError):
+        yield
+        return
+    null = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(null, 1)
+        yield
+    finally:
+        with contextlib.suppress(OSError, AttributeError):
+            _flush_native_stdout()
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(null)
 
 
 def _triplets(M: ca.DM) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

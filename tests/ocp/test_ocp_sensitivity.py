@@ -171,3 +171,22 @@ def test_no_prediction_from_a_failed_solve_or_a_broken_system():
     _, p = _predict(_transfer(1.2), broken)
     assert not p.used and np.isnan(p.step)
     np.testing.assert_array_equal(p.x, old.x_nlp)  # the old point, untouched
+
+
+def test_mumps_banner_does_not_reach_stdout(capfd):
+    """Freeing CasADi's MUMPS instance prints a banner on the process's stdout (gfortran
+    buffers it); the predictor's solve swallows it.  The control shows the banner is there to
+    be swallowed."""
+    import casadi as ca
+
+    from catjump_opt.ocp.sensitivity import _flush_native_stdout, _SymmetricTriplets
+
+    K = _SymmetricTriplets.summed(2, np.array([0, 0, 1]), np.array([0, 1, 1]),
+                                  np.array([2.0, 1.0, 3.0]))
+    np.testing.assert_allclose(_solve_symmetric(K, np.array([1.0, 2.0])), [0.2, 0.6])
+    _flush_native_stdout()
+    assert "DMUMPS" not in capfd.readouterr().out
+    raw = ca.Linsol("control", "mumps", ca.Sparsity.dense(2, 2), {"symmetric": True})
+    del raw
+    _flush_native_stdout()
+    assert "DMUMPS" in capfd.readouterr().out
