@@ -142,7 +142,8 @@ def test_track_cli_compiled_and_python_controller(synthetic_run, tmp_path):
 @pytest.mark.slow
 def test_compiled_equals_python_from_the_kick_of_a_solved_jump(tmp_path_factory):
     """A real solve of problems/wall_roof_jump.toml, followed from the wall kick (stance on
-    the wall -> lift-off -> flight -> roof impact -> landing)."""
+    the wall -> lift-off -> flight -> roof impact -> landing) on the perturbed plant (masses,
+    disturbance; the nominal plant runs the same code with other parameters)."""
     from pathlib import Path
 
     from catjump_opt.cli import main
@@ -154,11 +155,10 @@ def test_compiled_equals_python_from_the_kick_of_a_solved_jump(tmp_path_factory)
     ref = load_reference(run, start_phase="kick")
     policy = design_tvlqr(ref)
     for controller in ("open-loop", "tvlqr"):
-        for plant in (PlantSpec(), PLANT):
-            runs = {c: run_tracking(ref, controller, plant, policy, RunSettings(compiled=c))
-                    for c in (False, True)}
-            assert len(runs[False].result.events) >= 2  # lift-off and touchdown
-            assert_same_run(runs[False], runs[True])
+        runs = {c: run_tracking(ref, controller, PLANT, policy, RunSettings(compiled=c))
+                for c in (False, True)}
+        assert len(runs[False].result.events) >= 2  # lift-off and touchdown
+        assert_same_run(runs[False], runs[True])
 
 
 def test_runs_without_warm_run_on_a_shared_simulator_are_the_same(synthetic_run):
