@@ -173,6 +173,9 @@ class BenchReport:
         Code-generation mode of the solves (``off``, ``auto``, ``on``).
     codegen_compare : tuple of SolveFigures
         Cold solves with ``codegen="off"`` and ``"on"`` side by side (labels ``SX``, ``C``).
+    whole_s : tuple of float
+        Wall times of the whole ``catjump solve CONFIG --no-plots --quiet`` command in fresh
+        processes [s] (:func:`whole_command_times`; empty unless asked).
     """
 
     config: str
@@ -184,6 +187,7 @@ class BenchReport:
     cached_build_s: float = float("nan")
     codegen: str = "auto"
     codegen_compare: tuple[SolveFigures, ...] = ()
+    whole_s: tuple[float, ...] = ()
 
     @property
     def baseline_ratio(self) -> float | None:
@@ -210,6 +214,7 @@ class BenchReport:
             "cached_build_s": self.cached_build_s,
             "codegen": self.codegen,
             "codegen_compare": [s.to_dict() for s in self.codegen_compare],
+            "whole_s": list(self.whole_s),
         }
 
 
@@ -316,7 +321,7 @@ def run_bench(config: str | Path, *, quick: bool = False, warm: bool = False,
               scaling: bool = False, baseline: bool = False,
               factors: Sequence[int] = (1, 2, 4), refine: bool = True, coarse: bool = True,
               ipopt: Mapping[str, Any] | None = None, log=None, codegen: str | None = None,
-              compare_codegen: bool = False) -> BenchReport:
+              compare_codegen: bool = False, whole: int = 0) -> BenchReport:
     """Run the benchmark on the jump of ``config``.
 
     Parameters
@@ -345,6 +350,9 @@ def run_bench(config: str | Path, *, quick: bool = False, warm: bool = False,
     compare_codegen : bool
         Also solve the cold start with ``codegen="off"`` and ``"on"`` side by side (``on``
         compiles what the cache lacks first, untimed).
+    whole : int
+        Also time the whole ``catjump solve`` command this many times
+        (:func:`whole_command_times`; the config as it is, also with ``quick``).
 
     Returns
     -------
@@ -362,6 +370,8 @@ def run_bench(config: str | Path, *, quick: bool = False, warm: bool = False,
         cfg = with_intervals(cfg, divisor=QUICK_DIVISOR)
     if not all(isinstance(k, int) and k >= 1 for k in factors):
         raise ConfigError("factors", f"expected integers >= 1, got {list(factors)!r}")
+    if not isinstance(whole, int) or isinstance(whole, bool) or whole < 0:
+        raise ConfigError("whole", f"expected an integer >= 0, got {whole!r}")
     opts = dict(ipopt or {})
     n_int = sum(pc.intervals for pc in cfg.phases)
 
@@ -402,9 +412,52 @@ def run_bench(config: str | Path, *, quick: bool = False, warm: bool = False,
     if baseline:
         say("baseline (Opti, MX, trapezoidal)")
         base = baseline_solve(cfg, opts)
+    whole_s: tuple[float, ...] = ()
+    if whole:
+        say(f"the whole catjump solve command, {whole} times after one untimed run")
+        whole_s = whole_command_times(config, whole)
     return BenchReport(config=str(config), quick=quick, cold=cold, warm=warm_fig,
                        scaling=tuple(table), baseline=base, cached_build_s=cached,
-                       codegen=mode, codegen_compare=compare)
+                       codegen=mode, codegen_compare=compare, whole_s=whole_s)
+
+
+def whole_command_times(config: str | Path, runs: int) -> tuple[float, ...]:
+    """Wall times [s] of ``catjump solve CONFIG --out TMP --no-plots --quiet``, each in a
+    fresh Python process (imports, problem, guess, solve, check and files: what a user
+    waits for), after one untimed run that fills the on-disk caches (problem, crouch, key
+    poses) as any earlier command of the same config does.  The processes inherit this
+    one's environment (``OMP_NUM_THREADS``, ``CATJUMP_*``); a package whose bytecode is not
+    compiled (``PYTHONDONTWRITEBYTECODE``) pays ~0.3 s more per run.
+
+    Raises
+    ------
+    ConfigError
+        ``runs`` not an integer >= 1.
+    CatjumpError
+        A run exits with a code other than 0 (solved) or 1 (solve failed, files written).
+    """
+    import subprocess
+    import sys
+
+    from catjump_opt.errors import CatjumpError
+
+    if not isinstance(runs, int) or isinstance(runs, bool) or runs < 1:
+        raise ConfigError("whole", f"expected an integer >= 1, got {runs!r}")
+    times = []
+    with tempfile.TemporaryDirectory(prefix="catjump_whole_") as tmp:
+        cmd = [sys.executable, "-m", "catjump_opt.cli", "solve", str(config), "--out",
+               str(Path(tmp) / "run"), "--no-plots", "--quiet"]
+        for k in range(runs + 1):
+            t0 = time.perf_counter()
+            p = subprocess.run(cmd, capture_output=True, text=True)
+            dt = time.perf_counter() - t0
+            if p.returncode not in (0, 1):
+                tail = (p.stderr or p.stdout).strip().splitlines()[-3:]
+                raise CatjumpError(f"catjump solve {config} exited with {p.returncode}: "
+                                   + " | ".join(tail))
+            if k:
+                times.append(dt)
+    return tuple(times)
 
 
 def _compare_codegen(cfg: ProblemConfig, opts: Mapping[str, Any], n_int: int,
@@ -744,4 +797,11 @@ def format_report(rep: BenchReport) -> str:
         out.append(_row("max constraint violation", f"{b.max_violation:.2e}"))
         out.append(_row("baseline / cold total time", f"{rep.baseline_ratio:.2f}"))
         out.append(_row("baseline / cold CPU time", f"{rep.baseline_cpu_ratio:.2f}"))
+    if rep.whole_s:
+        w = np.asarray(rep.whole_s)
+        out += ["", f"whole `catjump solve {rep.config} --no-plots --quiet` (fresh processes, "
+                    "after one untimed run)"]
+        out.append(_row("runs", f"{w.size}"))
+        out.append(_row("wall time min / median / max [s]",
+                        f"{w.min():.2f} / {np.median(w):.2f} / {w.max():.2f}"))
     return "\n".join(out) + "\n"

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from catjump_opt.bench import QUICK_DIVISOR, with_intervals, with_roof
+from catjump_opt.bench import QUICK_DIVISOR, run_bench, with_intervals, with_roof
 from catjump_opt.cli import main
 from catjump_opt.config import load_config
 from catjump_opt.errors import ConfigError
@@ -152,3 +152,27 @@ def test_run_bench_rejects_bad_factor_values():
         run_bench(CONFIG, quick=True, factors=(0,))
     with pytest.raises(ConfigError, match="codegen"):
         run_bench(CONFIG, quick=True, codegen="sometimes")
+
+
+def test_whole_command_times_fresh_processes(tmp_path):
+    """``--whole``: the CLI timed in fresh processes, after an untimed run that writes the
+    crouch into the (private) cache; a failing command is an error naming its exit code."""
+    from catjump_opt.bench import whole_command_times
+    from catjump_opt.errors import CatjumpError
+
+    text = CONFIG.read_text()
+    for n, k in (("12", "3"), ("10", "2"), ("5", "2")):
+        text = text.replace(f"\nintervals = {n}\n", f"\nintervals = {k}\n")
+    small = tmp_path / "small.toml"
+    small.write_text(text)
+    times = whole_command_times(small, 1)
+    assert len(times) == 1 and 0.0 < times[0] < 300.0
+    assert list((tmp_path / "cache" / "postures").glob("*.json"))  # the untimed run's crouch
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace("[robot]", "[robot]\nnot_a_key = 1", 1))
+    with pytest.raises(CatjumpError, match="exited with 2"):
+        whole_command_times(bad, 1)
+    with pytest.raises(ConfigError, match="whole"):
+        whole_command_times(small, 0)
+    with pytest.raises(ConfigError, match="whole"):
+        run_bench(small, quick=True, whole=-1)

@@ -1,10 +1,11 @@
 """``catjump bench [CONFIG] [--quick] [--warm] [--scaling] [--baseline] [--codegen MODE]
-[--compare-codegen] [--json FILE]``.
+[--compare-codegen] [--whole N] [--json FILE]``.
 
 Speed benchmark of the jump trajectory optimisation (default ``problems/wall_roof_jump.toml``):
 NLP size, build time, Ipopt iterations, cold-start wall time split into function evaluations
 and Ipopt internals, peak memory, final violation; optionally the warm re-solve after moving
-the roof up 0.02 m, the 1x/2x/4x mesh table and a straightforward baseline.
+the roof up 0.02 m, the 1x/2x/4x mesh table, a straightforward baseline and the wall time of
+the whole ``catjump solve`` command in fresh processes.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ def _run(args: argparse.Namespace) -> int:
                     scaling=args.scaling, baseline=args.baseline, factors=args.factors,
                     refine=not args.no_refine, coarse=not args.no_coarse,
                     ipopt=ipopt, codegen=args.codegen,
-                    compare_codegen=args.compare_codegen,
+                    compare_codegen=args.compare_codegen, whole=args.whole,
                     log=lambda m: print(f"[bench] {m}", file=sys.stderr, flush=True))
     sys.stdout.write(format_report(rep))
     if args.json:
@@ -83,5 +84,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--compare-codegen", action="store_true",
                    help="also solve the cold start with SX and with compiled derivatives "
                         "side by side (compiles what the cache lacks first)")
+    p.add_argument("--whole", type=int, default=0, metavar="N",
+                   help="also time the whole `catjump solve CONFIG --no-plots --quiet` N times "
+                        "in fresh processes, after one untimed run (min / median / max)")
     p.add_argument("--json", default=None, metavar="FILE", help="write the figures as JSON")
     p.set_defaults(func=_run)
