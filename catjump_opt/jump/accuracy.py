@@ -126,18 +126,35 @@ def _steps(todo, codegen: str | None) -> dict[str, ca.Function]:
     measured no faster, 0.19 s for the wall jump's check, and its 27k instructions per view
     take ~30 s of gcc -O1 instead of ~5 s.)
     """
-    keys = {pm.name: f"{pm.view.name}.{pm.mode.ident}" for pm, _ in todo}
-    first = {keys[pm.name]: pm for pm, _ in reversed(todo)}  # one phase per (view, mode)
+    phases = [pm for pm, _ in todo]
+    fds = _compiled_or(phases, "view_forward_dynamics", view_forward_dynamics_sx,
+                       _dynamics_code(), lambda pm: pm.view.forward_dynamics(pm.mode), codegen)
+    steps = {k: _rk4_step(fd, pm.n, pm.view.n_params) for k, (pm, fd) in fds.items()}
+    return {pm.name: steps[_view_mode(pm)] for pm in phases}
+
+
+def _view_mode(pm) -> str:
+    """The key ``"<view>.<mode>"`` of a phase: phases that share it share their Functions."""
+    return f"{pm.view.name}.{pm.mode.ident}"
+
+
+def _compiled_or(phases, kind: str, make_sx, code: str, fallback, codegen: str | None
+                 ) -> dict[str, tuple]:
+    """Per ``"<view>.<mode>"`` of ``phases``: ``(a phase, make_sx(view, mode) compiled from
+    the cache)`` when the cache holds it, else ``(a phase, fallback(phase))``.
+
+    The cache (:func:`catjump_opt.ocp.assembly.compiled_functions`) is looked up by what
+    builds the Function: ``kind``, the view's name and robot parameters (a view is a
+    deterministic function of them), the contact mode, the source of the model's modules and
+    ``code``; so a hit builds no expression.
+    """
+    first = {_view_mode(pm): pm for pm in reversed(phases)}
     model = source_digest("model", "params.py").hex()
     got = compiled_functions(
-        {k: functools.partial(view_forward_dynamics_sx, pm.view, pm.mode)
-         for k, pm in first.items()},
-        {k: ["view_forward_dynamics", pm.view.name, repr(pm.view.params), pm.mode.ident,
-             model, _dynamics_code()] for k, pm in first.items()},
-        codegen)
-    steps = {k: _rk4_step(got[k] if k in got else pm.view.forward_dynamics(pm.mode), pm.n,
-                          pm.view.n_params) for k, pm in first.items()}
-    return {name: steps[k] for name, k in keys.items()}
+        {k: functools.partial(make_sx, pm.view, pm.mode) for k, pm in first.items()},
+        {k: [kind, pm.view.name, repr(pm.view.params), pm.mode.ident, model, code]
+         for k, pm in first.items()}, codegen)
+    return {k: (pm, got[k] if k in got else fallback(pm)) for k, pm in first.items()}
 
 
 def _view_params(result, pm, spec) -> np.ndarray:
@@ -287,19 +304,12 @@ def momentum_function(view, mode) -> ca.Function:
 
 
 def _momentum_functions(phases, codegen: str | None) -> dict[str, ca.Function]:
-    """Per phase, its :func:`momentum_function`: compiled from the cache when it has it (keyed
-    like :func:`_steps`: a hit builds no expression; 16 ms per phase to build otherwise)."""
-    keys = {pm.name: f"{pm.view.name}.{pm.mode.ident}" for pm in phases}
-    first = {keys[pm.name]: pm for pm in reversed(phases)}
-    model = source_digest("model", "params.py").hex()
-    code = inspect.getsource(momentum_function)
-    got = compiled_functions(
-        {k: functools.partial(momentum_function, pm.view, pm.mode) for k, pm in first.items()},
-        {k: ["momentum", pm.view.name, repr(pm.view.params), pm.mode.ident, model, code]
-         for k, pm in first.items()}, codegen)
-    fs = {k: got[k] if k in got else momentum_function(pm.view, pm.mode)
-          for k, pm in first.items()}
-    return {name: fs[k] for name, k in keys.items()}
+    """Per phase, its :func:`momentum_function`, once per view and mode: compiled from the
+    cache when it has it (:func:`_compiled_or`; 16 ms per phase to build otherwise)."""
+    fs = _compiled_or(phases, "momentum", momentum_function,
+                      inspect.getsource(momentum_function),
+                      lambda pm: momentum_function(pm.view, pm.mode), codegen)
+    return {pm.name: fs[_view_mode(pm)][1] for pm in phases}
 
 
 def momentum_balance(view, mode, t, x, p, f: ca.Function | None = None

@@ -655,6 +655,13 @@ def _interval_poly(ps: PhaseSolution, tr: Transcription, k: int, tau: np.ndarray
     return tr.interpolate(X, pv.U[:, uc], pv.Z[:, uc], ps.xdot[:, uc], tau, h)
 
 
+def _first_match(near: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of ``near`` (bool, points x own points) that match, and each one's first
+    matching column."""
+    rows = np.flatnonzero(near.any(axis=1))
+    return rows, near[rows].argmax(axis=1)
+
+
 def _dense_segment(name: str, ps: PhaseSolution, tr: Transcription, n: int) -> Segment:
     lay, pv = ps.layout, ps.values
     N = lay.n_intervals
@@ -663,14 +670,9 @@ def _dense_segment(name: str, ps: PhaseSolution, tr: Transcription, n: int) -> S
     grid = np.linspace(0.0, 1.0, n + 1)[:-1]
     taus = np.unique(np.concatenate([grid, own_x, uz_t[uz_t < 1.0]]))
     # the transcription's own points among taus (the same in every interval): raw values there
-    near_x = np.abs(taus[:, None] - own_x[None, :]) < 1e-12
     near_uz = np.abs(taus[:, None] - uz_t[None, :]) < 1e-12
-    mx, jx = np.nonzero(near_x)
-    mu, ju = np.nonzero(near_uz)
-    _, first = np.unique(mx, return_index=True)
-    mx, jx = mx[first], jx[first]
-    _, first = np.unique(mu, return_index=True)
-    mu, ju = mu[first], ju[first]
+    mx, jx = _first_match(np.abs(taus[:, None] - own_x[None, :]) < 1e-12)
+    mu, ju = _first_match(near_uz)
     is_knot0 = near_uz.any(axis=1)
     # an interior knot carries the u/z of the interval ending there
     carry = (taus == 0.0) & ~is_knot0 & (not tr.shares_end_uz)
