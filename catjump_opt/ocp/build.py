@@ -308,12 +308,25 @@ class NLP:
         links = {name: v[s].copy() for name, s in self.link_slices.items()}
         return phases, links
 
-    def mesh_signature(self) -> tuple:
-        """Hashable description of the mesh and variable/row layout (for warm starts)."""
+    def layout_signature(self) -> tuple:
+        """Hashable description of the mesh and the variable/row layout, without the scales:
+        equal for two NLPs with the same variables and rows scaled differently."""
         return (repr(self.transcription), self.n_var, self.n_con,
                 tuple((n, lay.n_intervals, tuple(np.round(lay.fractions, 14)))
                       for n, lay in self.layouts.items()),
-                tuple(self.link_slices), hashlib.sha1(self.scale.tobytes()).hexdigest())
+                tuple(self.link_slices))
+
+    def mesh_signature(self) -> tuple:
+        """Hashable description of the mesh, the variable/row layout and the variable scales
+        (a warm start is reused as it is when it matches)."""
+        return (*self.layout_signature(), hashlib.sha1(self.scale.tobytes()).hexdigest())
+
+    def row_scale(self) -> np.ndarray:
+        """``row_physical = row_scale * g_nlp`` (n_con,): a defect row is divided by its
+        state's scale, every other row is not scaled."""
+        xs = {ph.name: ph.scale("x") for ph in self.problem.phases}
+        return np.array([xs[r.owner][r.component] if r.name.startswith("defect.") else 1.0
+                         for r in self.rows], dtype=float)
 
 
 def phase_layout(ph: PhaseSpec, tr: Transcription, offset: int) -> PhaseLayout:

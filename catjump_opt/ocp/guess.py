@@ -23,17 +23,15 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from catjump_opt.errors import ConfigError
 from catjump_opt.ocp.build import NLP, PhaseLayout, PhaseValues
+from catjump_opt.ocp.sensitivity import NLPBounds
 from catjump_opt.ocp.spec import PhaseSpec
 from catjump_opt.trajectory import Trajectory
-
-if TYPE_CHECKING:
-    from catjump_opt.ocp.sensitivity import NLPBounds
 
 ValueGuess = Callable[[float], Any] | np.ndarray | tuple | None
 
@@ -58,6 +56,33 @@ class PhaseGuess:
 
 
 @dataclass(frozen=True)
+class NLPScaling:
+    """How an NLP's variables, rows and objective are scaled (for warm starts across scales).
+
+    Attributes
+    ----------
+    layout : tuple
+        ``NLP.layout_signature()``.
+    var : ndarray, shape (n_var,)
+        ``v_physical = var * v_nlp``.
+    row : ndarray, shape (n_con,)
+        ``row_physical = row * g_nlp`` (``NLP.row_scale()``).
+    objective : float
+        The NLP minimises ``objective * J``.
+    """
+
+    layout: tuple
+    var: np.ndarray
+    row: np.ndarray
+    objective: float
+
+    @staticmethod
+    def of(nlp: NLP) -> NLPScaling:
+        return NLPScaling(nlp.layout_signature(), np.asarray(nlp.scale, dtype=float).copy(),
+                          nlp.row_scale(), float(nlp.problem.objective_scale))
+
+
+@dataclass(frozen=True)
 class WarmStart:
     """Decision vector and multipliers of a previous solve, reusable on an identical mesh.
 
@@ -73,6 +98,9 @@ class WarmStart:
         The bounds of the NLP that produced them (None unless it was solved successfully);
         when the new NLP's differ, ``solve`` moves the point along the solution's tangent
         first (:mod:`catjump_opt.ocp.sensitivity`).
+    scaling : NLPScaling or None
+        The scaling of the NLP that produced them: on the same layout scaled otherwise (e.g.
+        torques scaled by a changed torque limit) :func:`rescaled` maps them over.
     """
 
     signature: tuple
@@ -80,6 +108,32 @@ class WarmStart:
     lam_x: np.ndarray
     lam_g: np.ndarray
     bounds: NLPBounds | None = None
+    scaling: NLPScaling | None = None
+
+
+def rescaled(warm: WarmStart, nlp: NLP) -> WarmStart:
+    """``warm`` in the scaling of ``nlp`` when it comes from the same layout scaled otherwise.
+
+    The physical point and the physical multipliers are kept: with ``rv`` the old variable
+    scales over the new ones, ``rr`` the same for the rows and ``ro`` the new objective scale
+    over the old one, ``x -> rv x``, ``lam_x -> ro lam_x / rv``, ``lam_g -> ro lam_g / rr``, and
+    the old bounds map like ``x`` and the rows (so that the predictor sees what moved in
+    physical units, e.g. a torque limit).  Otherwise (same scaling, another layout, or a warm
+    start without its scaling) ``warm`` is returned as it is.
+    """
+    old = getattr(warm, "scaling", None)  # None too for warm starts pickled before it
+    if old is None or warm.signature == nlp.mesh_signature() \
+            or old.layout != nlp.layout_signature():
+        return warm
+    new = NLPScaling.of(nlp)
+    rv = old.var / new.var
+    rr = old.row / new.row
+    ro = new.objective / old.objective
+    b = warm.bounds
+    bounds = None if b is None else NLPBounds(b.lbx * rv, b.ubx * rv, b.lbg * rr, b.ubg * rr)
+    return WarmStart(signature=nlp.mesh_signature(), x=np.asarray(warm.x) * rv,
+                     lam_x=ro * np.asarray(warm.lam_x) / rv,
+                     lam_g=ro * np.asarray(warm.lam_g) / rr, bounds=bounds, scaling=new)
 
 
 @dataclass(frozen=True)
@@ -281,5 +335,6 @@ def from_result(result: Any, n_per_interval: int = 8) -> Guess:
     # failed solve's last iterate means nothing
     warm = WarmStart(signature=result.signature, x=result.x_nlp, lam_x=result.lam_x,
                      lam_g=result.lam_g,
-                     bounds=getattr(result, "bounds", None) if result.success else None)
+                     bounds=getattr(result, "bounds", None) if result.success else None,
+                     scaling=getattr(result, "scaling", None))
     return Guess(phases=phases, links=dict(result.w), warm=warm)

@@ -21,7 +21,7 @@ import numpy as np
 from catjump_opt.errors import CatjumpError, ConfigError
 from catjump_opt.ocp.assembly import CODEGEN_MODES, default_codegen, structured_derivatives
 from catjump_opt.ocp.build import NLP, PhaseLayout, PhaseValues, build
-from catjump_opt.ocp.guess import Guess, initial_point
+from catjump_opt.ocp.guess import Guess, NLPScaling, initial_point, rescaled
 from catjump_opt.ocp.sensitivity import NLPBounds, predict
 from catjump_opt.ocp.spec import ProblemSpec
 from catjump_opt.ocp.transcription import HermiteSimpson, Transcription
@@ -158,6 +158,9 @@ class SolveResult:
         as compiled C (``codegen``).
     bounds : NLPBounds
         The NLP's bounds (scaled), kept for the predictor of a later warm start.
+    scaling : NLPScaling
+        The NLP's variable, row and objective scales, kept for a later warm start on the same
+        layout scaled otherwise (:func:`catjump_opt.ocp.guess.rescaled`).
     predictor : dict or None
         When the warm start was moved by :func:`catjump_opt.ocp.sensitivity.predict` first:
         its :meth:`~catjump_opt.ocp.sensitivity.Prediction.summary` (step, active set, time;
@@ -189,6 +192,7 @@ class SolveResult:
     compiled_blocks: tuple[str, ...] = ()
     bounds: NLPBounds | None = field(default=None, repr=False)
     predictor: dict | None = None
+    scaling: NLPScaling | None = field(default=None, repr=False)
 
     def summary(self) -> dict[str, Any]:
         """Plain scalars, strings and dicts (JSON-ready) describing the outcome."""
@@ -453,6 +457,8 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
             cache._store(tr, parallel, entry)
     nlp = entry.nlp
     build_time = time.perf_counter() - t_build
+    if isinstance(guess, Guess) and guess.warm is not None:
+        guess = dataclasses.replace(guess, warm=rescaled(guess.warm, nlp))
     x0, lam_x0, lam_g0 = initial_point(nlp, guess)
     ipopt_user, casadi_user = _split_options(options)
     ipopt_opts = dict(_DEFAULT_IPOPT)
@@ -551,6 +557,7 @@ def solve(problem: ProblemSpec, transcription: Transcription | None = None,
                    int(stats.get("iter_count", 0)), solve_time, eval_time, cb_time,
                    build_time + setup_time)
     return dataclasses.replace(res, evaluations=evals, compiled_blocks=compiled, bounds=bounds,
+                               scaling=NLPScaling.of(nlp),
                                predictor=({**prediction.summary(),
                                           "mu_init": ipopt_opts.get("mu_init")}
                                          if prediction else None))

@@ -190,3 +190,40 @@ def test_mumps_banner_does_not_reach_stdout(capfd):
     del raw
     _flush_native_stdout()
     assert "DMUMPS" in capfd.readouterr().out
+
+
+def test_warm_start_is_carried_over_to_another_scaling():
+    """The same Bryson-Denham problem with its states and control scaled otherwise (and the
+    objective): the warm start keeps the physical point and multipliers (against a cold solve
+    of the rescaled problem), so the re-solve needs next to no iterations; a moved bound in
+    physical units is predicted like on the same scaling."""
+    from ocp_problems import bryson_denham
+
+    from catjump_opt.ocp.guess import rescaled
+
+    opts = {"tol": 1e-10}
+    old = solve(bryson_denham(20), HermiteSimpson(), options=opts)
+    other = dataclasses.replace(bryson_denham(20, x_scale=[0.5, 2.0], u_scale=[4.0]),
+                                objective_scale=3.0)
+    nlp = build(other, HermiteSimpson())
+    assert old.signature != nlp.mesh_signature()  # another scaling: not reused as it was
+    w = rescaled(from_result(old).warm, nlp)
+    assert w.signature == nlp.mesh_signature()
+    np.testing.assert_allclose(w.x * nlp.scale, old.x_nlp * old.scaling.var, rtol=1e-14)
+    ref = solve(other, HermiteSimpson(), options=opts)
+    assert ref.objective == pytest.approx(old.objective, rel=1e-6)
+    np.testing.assert_allclose(w.lam_g, ref.lam_g, atol=1e-5 * np.abs(ref.lam_g).max())
+    np.testing.assert_allclose(w.lam_x, ref.lam_x, atol=1e-5 * np.abs(ref.lam_x).max() + 1e-9)
+    warm = solve(other, HermiteSimpson(), guess=from_result(old), options=opts)
+    assert warm.success and warm.objective == pytest.approx(ref.objective, rel=1e-6)
+    assert warm.predictor is None  # the same bounds in physical units: nothing to predict
+    assert warm.iterations <= 3 < ref.iterations
+    # the bound x <= l moved: predicted across the scalings as on one
+    ph = other.phases[0]
+    lo, hi = ph.x_bounds
+    moved = dataclasses.replace(other, phases=(dataclasses.replace(
+        ph, x_bounds=(lo, [hi[0] + 0.005, hi[1]])),))
+    pred = solve(moved, HermiteSimpson(), guess=from_result(old), options=opts)
+    assert pred.success and pred.predictor is not None and pred.predictor["used"]
+    assert pred.objective == pytest.approx(solve(moved, HermiteSimpson(),
+                                                 options=opts).objective, rel=1e-7)
