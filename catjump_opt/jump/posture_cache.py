@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from catjump_opt import __version__
+from catjump_opt.jump.problem_cache import env_switch, source_digest
 from catjump_opt.ocp.assembly import cache_dir
 
 #: Environment variable: ``off`` disables the posture cache.
@@ -43,7 +44,7 @@ _POSE_SOURCES = ("jump/poses.py", "model/coordinates.py", "model/robot.py", "mod
 
 def enabled() -> bool:
     """False when ``$CATJUMP_POSTURE_CACHE`` is ``off`` (or ``0``/``no``)."""
-    return os.environ.get(POSTURE_CACHE_ENV, "").strip().lower() not in ("off", "0", "no")
+    return env_switch(POSTURE_CACHE_ENV)
 
 
 def posture_file(key: str) -> Path:
@@ -57,12 +58,10 @@ def pose_file(key: str) -> Path:
 
 
 def _file(key: str, folder: str, sources: tuple[str, ...]) -> Path:
-    root = Path(__file__).resolve().parent.parent
     h = hashlib.sha256()
     h.update(key.encode())
     h.update(__version__.encode())
-    for rel in sources:
-        h.update((root / rel).read_bytes())
+    h.update(source_digest(*sources))
     return cache_dir() / folder / f"{h.hexdigest()}.json"
 
 

@@ -49,9 +49,14 @@ PROBLEM_CACHE_ENV = "CATJUMP_PROBLEM_CACHE"
 MAX_FILES = 64
 
 
+def env_switch(name: str) -> bool:
+    """False when the environment variable ``name`` is ``off``, ``0`` or ``no`` (any case)."""
+    return os.environ.get(name, "").strip().lower() not in ("off", "0", "no")
+
+
 def enabled() -> bool:
     """False when ``$CATJUMP_PROBLEM_CACHE`` is ``off`` (or ``0``/``no``)."""
-    return os.environ.get(PROBLEM_CACHE_ENV, "").strip().lower() not in ("off", "0", "no")
+    return env_switch(PROBLEM_CACHE_ENV)
 
 
 @functools.lru_cache(maxsize=8)

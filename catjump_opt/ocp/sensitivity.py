@@ -23,9 +23,11 @@ For a QP with a fixed active set (e.g. a linear-quadratic OCP) and no regularisa
 predicted point is the new optimum exactly (tested).  The engine's default ``d_p`` is tiny;
 the jump uses 1e-2 (``catjump_opt.jump.solve.WARM_PREDICTOR``), with which raising the roof
 2 cm takes 9 instead of 16 warm iterations and 5 cm 14 instead of 103 (docs/performance.md,
-twelfth round).  The linear system is solved with MUMPS through CasADi (SuperLU when that is
-not accurate, see :func:`_solve_symmetric`): 0.08-0.17 s per prediction for the jump's 3,150
-variables and ~2,600 active rows, derivatives included.
+twelfth round; 7 and 14 since :data:`catjump_opt.ocp.solve.PREDICTED_MU_INIT`).  The KKT
+matrix is assembled from numpy triplets and solved with one MUMPS factorization through
+CasADi (SuperLU when that is not accurate, see :func:`_solve_symmetric`): ~0.05 s per
+prediction for the jump's 3,150 variables and ~2,600 active rows, derivatives included
+(thirteenth round; 0.08-0.17 s before).
 """
 
 from __future__ import annotations
